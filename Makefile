@@ -1,0 +1,30 @@
+# svrbench: `make setup`, `make test`, `make bench`.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+# Debian packages: LLVM 19 for mitsuba's llvm_ad_rgb, OSMesa/EGL for pyrender, libusb for open3d.
+APT_PACKAGES := libllvm19 libosmesa6 libusb-1.0-0 libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0
+
+.PHONY: setup test bench clean
+
+setup:
+	@if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PACKAGES); \
+	else echo "not root: install these Debian packages yourself: $(APT_PACKAGES)"; fi
+	python3 -m venv $(VENV)
+	# torch first, pinned to the CPU build (a looser pin pulls a multi-GB CUDA build).
+	$(PIP) install -q torch==2.13.0
+	$(PIP) install -q -e '.[test]'
+	# pyrender pins PyOpenGL 3.1.0, whose OSMesa import fails; 3.1.10 works (pip check will complain).
+	$(PIP) install -q PyOpenGL==3.1.10
+	$(PY) -c "import svrbench.bench, svrbench.metrics, svrbench.methods, svrbench.datasets, svrbench.reports"
+
+test:
+	$(PY) -m pytest
+
+bench:
+	$(VENV)/bin/svrbench run bench/configs/default.toml
+	$(VENV)/bin/svrbench table runs/default
+
+clean:
+	rm -rf runs .pytest_cache
