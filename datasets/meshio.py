@@ -58,7 +58,7 @@ def _read(path: Path):
     if path.stat().st_size == 0:
         raise InputError(path, "file is empty")
     try:
-        scene = trimesh.load(str(path), force="scene", process=False)
+        scene = trimesh.load(str(path), force="scene", process=False, skip_materials=True)  # geometry only
     except Exception as e:  # trimesh raises many types for corrupt files
         raise InputError(path, f"cannot be read as a mesh ({type(e).__name__}: {e})") from None
     verts, faces, off = [], [], 0
