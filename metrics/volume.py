@@ -1,0 +1,152 @@
+"""Volume IoU of two triangle meshes: exact (manifold3d booleans) or Monte-Carlo occupancy.
+
+IoU = vol(A ∩ B) / vol(A ∪ B), dimensionless. Both meshes must be in the same frame and units.
+Before either method the pair is translated to the union bounding-box centre and scaled to
+longest side 1 (IoU is invariant to this; it keeps manifold3d's tolerances and float64 rounding
+independent of where and how large the object is).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from svrbench.datasets.errors import InputError
+
+from ._winding import inside
+
+OPEN_REASON = "open mesh: volume IoU needs watertight input (choose method=occupancy)"
+NONMANIFOLD_REASON = "non-manifold mesh: volume IoU needs watertight input (choose method=occupancy)"
+
+
+@dataclass(frozen=True)
+class VolumeIoU:
+    """``value`` in [0,1] or None (then ``reason`` says why); ``method`` "manifold"|"occupancy";
+    ``approximate`` True for Monte-Carlo; ``stderr`` its binomial standard error (None if exact)."""
+
+    value: float | None
+    method: str
+    approximate: bool
+    reason: str | None
+    stderr: float | None = None
+
+
+def _arrays(vertices, faces, name: str) -> tuple[np.ndarray, np.ndarray]:
+    v = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
+    f = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(v) == 0 or len(f) == 0:
+        raise InputError("volume_iou", f"{name} mesh is empty")
+    if f.min() < 0 or f.max() >= len(v):
+        raise InputError("volume_iou", f"{name} mesh has face indices out of range")
+    if not np.isfinite(v).all():
+        raise InputError("volume_iou", f"{name} mesh has NaN or infinite coordinates")
+    return v, f
+
+
+def _weld(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Merge exactly coincident positions and drop faces that repeat a vertex."""
+    uniq, inv = np.unique(v, axis=0, return_inverse=True)
+    f = inv.reshape(-1)[f]
+    keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    return uniq, f[keep]
+
+
+def _topology(f: np.ndarray, nv: int) -> str:
+    """'closed' (every edge in exactly two faces, opposite directions), 'open' (a boundary edge)
+    or 'non-manifold' (an edge in >2 faces, or two faces crossing it in the same direction)."""
+    if len(f) == 0:
+        return "open"
+    a = f.reshape(-1)
+    b = np.roll(f, -1, axis=1).reshape(-1)
+    und = np.minimum(a, b) * nv + np.maximum(a, b)
+    _, counts = np.unique(und, return_counts=True)
+    if (counts > 2).any():
+        return "non-manifold"
+    if (counts == 1).any():
+        return "open"
+    if len(np.unique(a * nv + b)) != len(a):  # a directed edge used twice: inconsistent winding
+        return "non-manifold"
+    return "closed"
+
+
+def is_watertight(vertices, faces) -> bool:
+    """True when (after merging coincident positions) every edge borders exactly two faces with
+    opposite orientation: a closed, consistently wound 2-manifold-with-edges surface."""
+    v, f = _weld(*_arrays(vertices, faces, "input"))
+    return len(f) > 0 and _topology(f, len(v)) == "closed"
+
+
+def _signed_volume(v: np.ndarray, f: np.ndarray) -> float:
+    return float(np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])).sum() / 6.0)
+
+
+def _normalise(pv, gv):
+    both = np.concatenate([pv.min(0, keepdims=True), pv.max(0, keepdims=True),
+                           gv.min(0, keepdims=True), gv.max(0, keepdims=True)])
+    lo, hi = both.min(0), both.max(0)
+    size = float((hi - lo).max())
+    if not size > 0:
+        raise InputError("volume_iou", "meshes have zero extent")
+    c = 0.5 * (lo + hi)
+    return (pv - c) / size, (gv - c) / size
+
+
+def _manifold_iou(pv, pf, gv, gf) -> VolumeIoU:
+    import manifold3d
+
+    solids = []
+    for v, f in ((pv, pf), (gv, gf)):
+        if _signed_volume(v, f) < 0:  # inside-out winding: flip so the volume is positive
+            f = f[:, ::-1]
+        m = manifold3d.Manifold(manifold3d.Mesh64(np.ascontiguousarray(v),
+                                                  np.ascontiguousarray(f, dtype=np.uint64)))
+        if m.status() != manifold3d.Error.NoError:
+            return VolumeIoU(None, "manifold", False, f"manifold3d rejected the mesh ({m.status().name})")
+        solids.append(m)
+    a, b = solids
+    inter = (a ^ b).volume()
+    union = a.volume() + b.volume() - inter
+    if not union > 0:
+        return VolumeIoU(None, "manifold", False, "both meshes enclose zero volume")
+    return VolumeIoU(float(inter / union), "manifold", False, None)
+
+
+def _occupancy_iou(pv, pf, gv, gf, n_points: int, seed: int) -> VolumeIoU:
+    lo = np.minimum(pv.min(0), gv.min(0))
+    hi = np.maximum(pv.max(0), gv.max(0))
+    rng = np.random.Generator(np.random.PCG64(seed))
+    pts = lo + rng.random((int(n_points), 3)) * (hi - lo)
+    ip = inside(pv, pf, pts, rng)
+    ig = inside(gv, gf, pts, rng)
+    n_union = int(np.count_nonzero(ip | ig))
+    if n_union == 0:
+        return VolumeIoU(None, "occupancy", True, "no sample fell inside either mesh")
+    iou = np.count_nonzero(ip & ig) / n_union
+    return VolumeIoU(float(iou), "occupancy", True, None, float(np.sqrt(iou * (1 - iou) / n_union)))
+
+
+def volume_iou(pred_vertices, pred_faces, gt_vertices, gt_faces, method: str = "auto",
+               n_points: int = 100_000, seed: int = 0) -> VolumeIoU:
+    """Volume IoU of pred and GT meshes.
+
+    ``"manifold"``: exact booleans with manifold3d (float64 ``Mesh64``); both meshes must be
+    watertight (see :func:`is_watertight`), else ``value=None`` with the reason.
+    ``"occupancy"``: Monte-Carlo over the union bounding box with ``n_points`` uniform samples
+    (``seed``); inside test = ray parity in 3 random directions (embree via trimesh), with the
+    exact generalized winding number (numpy) deciding every point where the rays disagree; works
+    for open and non-manifold meshes; ``approximate=True`` and ``stderr`` = sqrt(p(1-p)/n_union).
+    ``"auto"``: "manifold" when both are watertight, else ``value=None`` and the open-mesh reason.
+    """
+    pv, pf = _weld(*_arrays(pred_vertices, pred_faces, "pred"))
+    gv, gf = _weld(*_arrays(gt_vertices, gt_faces, "gt"))
+    pv, gv = _normalise(pv, gv)
+    if method == "occupancy":
+        return _occupancy_iou(pv, pf, gv, gf, n_points, seed)
+    if method not in ("auto", "manifold"):
+        raise InputError("volume_iou", f"unknown method {method!r}; use auto, manifold or occupancy")
+    topo = {_topology(pf, len(pv)), _topology(gf, len(gv))}
+    if topo != {"closed"}:
+        reason = OPEN_REASON if "open" in topo else NONMANIFOLD_REASON
+        return VolumeIoU(None, "manifold", False, reason)
+    return _manifold_iou(pv, pf, gv, gf)
