@@ -1,0 +1,268 @@
+"""The runner: methods x items x protocols through an executor, resumable, one record per cell.
+
+A task is one (method, item): the method reconstructs once, then every protocol still missing is
+evaluated on that output. Records whose cache key (method spec + config + input hash + protocol)
+already exists are not recomputed, so a re-run of a finished config computes nothing and a killed
+run resumes where it stopped. A failing, hanging or crashing item gets its status and error text
+and the run goes on.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import traceback
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from svrbench.datasets.errors import InputError
+
+from .config import MethodSpec, RunConfig
+from .planner import plan_protocol
+from .records import digest, file_sha256, make_record, provenance, read_json, record_path, write_json_atomic
+
+
+@dataclass(frozen=True)
+class Task:
+    method: MethodSpec
+    item: object  # svrbench.datasets.item.Item
+    protocols: tuple[str, ...]  # the ones still to compute
+    keys: dict = field(default_factory=dict)  # protocol -> cache key
+    input_hash: str = ""
+
+
+@dataclass
+class RunSummary:
+    planned: int = 0
+    cached: int = 0
+    counts: dict = field(default_factory=dict)
+    stage_s: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+
+    def add(self, rec: dict) -> None:
+        self.counts[rec["status"]] = self.counts.get(rec["status"], 0) + 1
+        for k, v in (rec.get("timings") or {}).items():
+            if isinstance(v, (int, float)) and k != "total_s":
+                self.stage_s[k] = self.stage_s.get(k, 0.0) + float(v)
+
+
+class Runner:
+    def __init__(self, config: RunConfig, executor=None, progress: bool = True, force: bool = False,
+                 retry_failed: bool = False):
+        from svrbench.datasets.registry import load_dataset
+
+        from .executors import LocalProcessExecutor
+        from .protocol import load_protocol
+
+        self.cfg = config
+        self.out = Path(config.out)
+        self.executor = executor or LocalProcessExecutor(config.workers)
+        self.progress = progress
+        self.force, self.retry_failed = force, retry_failed
+        t = time.perf_counter()
+        ds = config.dataset
+        opts = dict(ds.options)
+        for k in ("path", "frame"):
+            if getattr(ds, k):
+                opts[k] = getattr(ds, k)
+        opts.setdefault("seed", ds.seed)
+        self.dataset = load_dataset(ds.name, **opts)
+        items = list(self.dataset.items())
+        self.items = items[: ds.limit] if ds.limit else items
+        self.dataset_s = time.perf_counter() - t
+        self.protocols = {n: load_protocol(n) for n in config.protocols}
+        self.protocol_hash = {n: digest(p.__dict__) for n, p in self.protocols.items()}
+        self._register_methods()
+
+    def _register_methods(self) -> None:
+        from svrbench.methods.registry import get_method, register_external
+
+        for m in self.cfg.methods:
+            if m.external is not None:
+                register_external(m.id, dict(m.external), replace=True)
+            get_method(m.id, **m.options)  # fails early, with a did-you-mean, on unknown ids
+
+    # ---- planning ------------------------------------------------------------------------------
+    def _input_hash(self, item) -> str:
+        parts = [file_sha256(item.gt_path), item.gt_frame, item.camera.to_dict() if item.camera else None]
+        for p in (item.image_path, item.mask_path):
+            parts.append(file_sha256(p) if p and Path(p).exists() else None)
+        return digest(parts)
+
+    def plan(self) -> tuple[list[Task], int]:
+        tasks, cached = [], 0
+        cfg_hash = self.cfg.fingerprint()
+        for item in self.items:
+            ih = self._input_hash(item)
+            for m in self.cfg.methods:
+                keys, todo = {}, []
+                for pn in self.cfg.protocols:
+                    key = digest([m.fingerprint(), cfg_hash, ih, pn, self.protocol_hash[pn]])
+                    keys[pn] = key
+                    old = read_json(record_path(self.out, m.label, pn, item.id))
+                    done = (old is not None and old.get("key") == key and not self.force
+                            and not (self.retry_failed and old.get("status") != "ok"))
+                    if done:
+                        cached += 1
+                    else:
+                        todo.append(pn)
+                if todo:
+                    tasks.append(Task(m, item, tuple(todo), keys, ih))
+        return tasks, cached
+
+    # ---- execution -----------------------------------------------------------------------------
+    def run(self) -> RunSummary:
+        t0 = time.perf_counter()
+        tasks, cached = self.plan()
+        summary = RunSummary(planned=len(self.items) * len(self.cfg.methods) * len(self.cfg.protocols), cached=cached)
+        summary.stage_s["dataset_s"] = self.dataset_s
+        self._write_run_json(summary, finished=False)
+        n = len(tasks)
+        for i, oc in enumerate(self.executor.run(self._task, tasks, lambda t: t.method.timeout_s), 1):
+            task = oc.task
+            if oc.status == "done":
+                recs = oc.value
+            else:  # killed or crashed: keep what the worker wrote, mark the rest
+                status = "timeout" if oc.status == "timeout" else "failed"
+                recs = [self._current(task, pn) or self._write(task, pn, status, error=oc.error)
+                        for pn in task.protocols]
+            for r in recs:
+                if r:
+                    summary.add(r)
+            if self.progress:
+                st = ",".join(sorted({r["status"] for r in recs if r})) or oc.status
+                print(f"[{i}/{n}] {task.method.label} {task.item.id}: {st} ({oc.elapsed_s:.1f} s)", file=sys.stderr,
+                      flush=True)
+        summary.wall_s = time.perf_counter() - t0
+        self._write_run_json(summary, finished=True)
+        return summary
+
+    def _current(self, task: Task, pn: str) -> dict | None:
+        """The record already written for this task and protocol, if its key is current."""
+        old = read_json(record_path(self.out, task.method.label, pn, task.item.id))
+        return old if old is not None and old.get("key") == task.keys[pn] else None
+
+    def _write(self, task: Task, pn: str, status: str, **kw) -> dict:
+        item = task.item
+        p = self.protocols[pn]
+        rec = make_record(
+            key=task.keys[pn], status=status,
+            method={"id": task.method.id, "label": task.method.label, "version": kw.pop("method_version", None),
+                    "spec": task.method.fingerprint()},
+            item={"id": item.id, "category": item.category, "dataset": self.dataset.name,
+                  "dataset_version": str(self.dataset.version)},
+            protocol={"name": p.name, "approximate": p.approximate, "paper": p.paper},
+            seed=self.cfg.seed, config_hash=self.cfg.fingerprint(), **kw)
+        write_json_atomic(record_path(self.out, task.method.label, pn, item.id), rec)
+        return rec
+
+    def _task(self, task: Task) -> list[dict]:
+        """Runs in the worker: reconstruct once, then evaluate each protocol; writes the records."""
+        log = self.out / "logs" / task.method.label / f"{task.item.id}.log"
+        with _output_to(log):
+            print(f"== {time.strftime('%Y-%m-%dT%H:%M:%S')} {task.method.label} {task.item.id} {task.protocols}")
+            try:
+                rec, version, rec_s = self._reconstruct(task)
+            except Exception as e:
+                traceback.print_exc()
+                status = "timeout" if type(e).__name__ == "MethodTimeout" else "failed"
+                return [self._write(task, pn, status, error=_err(e)) for pn in task.protocols]
+            return [self._evaluate(task, pn, rec, version, rec_s) for pn in task.protocols]
+
+    def _reconstruct(self, task: Task):
+        from svrbench.methods.base import MethodContext
+        from svrbench.methods.registry import get_method
+
+        work = self.out / "work" / task.method.label / task.item.id
+        rkey = digest([task.method.fingerprint(), self.cfg.seed, task.input_hash])
+        cached = read_json(work / "reconstruction.json")
+        if cached and cached.get("key") == rkey and Path(cached["mesh_path"]).exists():
+            return cached, cached.get("method_version"), cached["timings"].get("total_s", 0.0)
+        method = get_method(task.method.id, **task.method.options)
+        info = method.info()
+        item = task.item
+        t = time.perf_counter()
+        view = self.dataset.reference_view(item)
+        view_s = time.perf_counter() - t
+        ctx = MethodContext(seed=self.cfg.seed, gt_path=item.gt_path if "gt_mesh" in info.needs else None,
+                            gt_frame=item.gt_frame, options={"item_id": item.id})
+        work.mkdir(parents=True, exist_ok=True)
+        r = method.reconstruct(view, work, ctx)
+        timings = dict(r.timings)
+        timings.setdefault("total_s", time.perf_counter() - t - view_s)
+        out = {"key": rkey, "mesh_path": str(r.mesh_path), "frame": r.frame, "timings": timings,
+               "method_version": info.version, "view_source": view.source, "view_s": view_s,
+               "trace": [{"mesh_path": s.mesh_path, "elapsed_s": s.elapsed_s, "label": s.label} for s in r.trace],
+               "output_hash": file_sha256(r.mesh_path)}
+        write_json_atomic(work / "reconstruction.json", out)
+        return out, info.version, timings["total_s"]
+
+    def _evaluate(self, task: Task, pn: str, rec: dict, version, rec_s: float) -> dict:
+        from svrbench.datasets.meshio import load_mesh
+
+        from .evaluate import evaluate_meshes
+
+        proto = self.protocols[pn]
+        plan = plan_protocol(proto, bool(task.item.textured))
+        common = dict(method_version=version, hashes={"input": task.input_hash, "output": rec.get("output_hash")},
+                      extra={"trace": rec.get("trace", []), "reference_view": rec.get("view_source")})
+        try:
+            t = time.perf_counter()
+            pred = load_mesh(rec["mesh_path"], rec.get("frame", "y-up"))
+            gt = load_mesh(task.item.gt_path, task.item.gt_frame)
+            res = evaluate_meshes(pred, gt, proto, load_s=time.perf_counter() - t)
+            skipped = {**plan.left_out, **res.skipped}
+            metrics, notes = dict(res.metrics), dict(res.notes)
+            timings = {"reconstruct_s": rec_s, **res.timings}
+            if plan.image:
+                from .image_eval import evaluate_images
+
+                im = evaluate_images(rec["mesh_path"], rec.get("frame", "y-up"), task.item, proto, plan,
+                                     res.pred_to_gt, self.dataset)
+                metrics.update(im.metrics)
+                skipped.update(im.skipped)
+                notes.update(im.notes)
+                timings["render_s"] = im.render_s
+            timings["total_s"] = sum(v for k, v in timings.items() if k != "total_s")
+            return self._write(task, pn, "ok", metrics=metrics, alignment=res.alignment, skipped=skipped,
+                               timings=timings, notes=notes, **common)
+        except Exception as e:
+            traceback.print_exc()
+            return self._write(task, pn, "failed", error=_err(e), timings={"reconstruct_s": rec_s}, **common)
+
+    def _write_run_json(self, summary: RunSummary, finished: bool) -> None:
+        write_json_atomic(self.out / "run.json", {
+            "config": self.cfg.raw, "config_path": self.cfg.source, "finished": finished,
+            "dataset": {"name": self.dataset.name, "version": str(self.dataset.version), "items": len(self.items),
+                        "attribution": getattr(self.dataset, "attribution", None)},
+            "methods": [m.label for m in self.cfg.methods], "protocols": list(self.cfg.protocols),
+            "summary": {"planned": summary.planned, "cached": summary.cached, "counts": summary.counts,
+                        "stage_s": summary.stage_s, "wall_s": summary.wall_s},
+            "attribution": getattr(self.dataset, "attribution", None), **provenance()})
+
+
+@contextmanager
+def _output_to(path: Path):
+    """Send this process's stdout/stderr (file descriptors 1 and 2) to ``path`` for the block."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with open(path, "a") as fh:
+        os.dup2(fh.fileno(), 1)
+        os.dup2(fh.fileno(), 2)
+        try:
+            yield
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
+def _err(e: BaseException) -> str:
+    return str(e) if isinstance(e, InputError) else f"{type(e).__name__}: {e}"
