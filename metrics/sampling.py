@@ -85,7 +85,7 @@ def _poisson(v: np.ndarray, f: np.ndarray, n: int, seed: int) -> SurfaceSamples:
 
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=v, face_matrix=f.astype(np.int32)))
-    ms.generate_sampling_poisson_disk(samplenum=int(n), exactnumflag=True, randseed=int(seed))
+    ms.generate_sampling_poisson_disk(samplenum=int(n), exactnumflag=True)  # no seed parameter
     pts = np.asarray(ms.current_mesh().vertex_matrix(), dtype=np.float64)
     # pymeshlab does not say which face a sample came from: find it by closest point on the mesh.
     mesh = trimesh.Trimesh(v, f, process=False)
@@ -100,8 +100,9 @@ def sample_surface(vertices, faces, n: int, seed: int = 0, method: str = "unifor
     ``method="uniform"``: area-weighted i.i.d. samples from ``numpy.random.Generator(PCG64(seed))``;
     exactly ``n`` points, identical for identical input and seed; memory O(F + n) (chunked areas,
     faces chosen by ``searchsorted`` on cumulative areas). ``method="poisson"``: Poisson-disk samples
-    from pymeshlab (``exactnumflag``); the count is close to, but may differ from, ``n``; face index
-    found by closest point on the mesh (trimesh), so it is slower.
+    from pymeshlab (``exactnumflag``); the count is close to, but may differ from, ``n`` (±1% seen);
+    NOT reproducible: pymeshlab's filter takes no seed, so ``seed`` is ignored and two calls
+    differ; the face index is found by closest point on the mesh (trimesh), so it is slower.
     """
     v, f = _check(vertices, faces)
     n = int(n)
