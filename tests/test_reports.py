@@ -1,0 +1,214 @@
+"""Tables and reports from hand-written run directories (no reconstruction, no rendering)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from svrbench.datasets.errors import InputError
+from svrbench.reports.html import render_report, work_precision_svg
+from svrbench.reports.records import load_run
+from svrbench.reports.stats import bootstrap_ci, summarize
+from svrbench.reports.tables import (PSNR_CAP_DB, build_table, build_tables, cell_texts, to_csv, to_latex,
+                                     to_markdown)
+
+ITEMS = ("i0", "i1", "i2", "i3")
+CD = {"alpha": (0.01, 0.02, 0.03, 0.04), "beta_net": (0.05, 0.07, 0.09, 0.11), "gamma": (0.02, 0.02, 0.04, None)}
+F01 = {"alpha": (50.0, 60.0, 70.0, 80.0), "beta_net": (40.0, 42.0, 44.0, 46.0), "gamma": (10.0, 20.0, 30.0, 40.0)}
+
+
+def _record(method, item, protocol, status="ok", metrics=None, skipped=None, timings=None, approximate=False,
+            error=None, trace=None):
+    rec = {"schema": 1, "key": "k", "status": status, "error": error,
+           "method": {"id": method, "version": "1", "spec": {"id": method, "options": {}}},
+           "item": {"id": item, "category": "chair", "dataset": "synthetic", "dataset_version": "1"},
+           "protocol": {"name": protocol, "approximate": approximate, "paper": f"paper of {protocol}"},
+           "metrics": metrics or {}, "skipped": skipped or {},
+           "timings": timings or {"reconstruct_s": 1.0, "total_s": 2.0}}
+    if trace is not None:
+        rec["trace"] = trace
+    return rec
+
+
+def _put(run: Path, rec: dict) -> None:
+    d = run / "records" / rec["method"]["id"] / rec["protocol"]["name"] / rec["item"]["id"]
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "record.json").write_text(json.dumps(rec))
+
+
+@pytest.fixture
+def run_dir(tmp_path: Path) -> Path:
+    run = tmp_path / "run"
+    for m in CD:
+        for i, item in enumerate(ITEMS):
+            timings = {"reconstruct_s": {"alpha": 0.1, "beta_net": 10.0, "gamma": 1.0}[m] * (i + 1), "total_s": 99.0}
+            if m == "beta_net" and item == "i2":
+                _put(run, _record(m, item, "onet", status="failed", error="RuntimeError: boom", timings=timings))
+            else:
+                skipped = {"lpips": "weights-unavailable"}
+                if CD[m][i] is None:
+                    skipped["chamfer_l1"] = "open mesh"
+                trace = None
+                if m == "alpha":
+                    trace = [{"elapsed_s": 0.01 * (k + 1), "label": f"it{k}",
+                              "metrics": {"chamfer_l1": CD[m][i] * (3 - k)}} for k in range(3)]
+                _put(run, _record(m, item, "onet", timings=timings, skipped=skipped, trace=trace, metrics={
+                    "chamfer_l1": CD[m][i], "fscore": {"0.01": F01[m][i], "0.02": F01[m][i] + 5}, "lpips": None}))
+            # second protocol: approximate, with PSNR inf, only two methods, no reconstruct_s for gamma
+            if m != "gamma" and item in ("i0", "i1"):
+                psnr = {"alpha": (20.0, "inf"), "beta_net": (15.0, 17.0)}[m][int(item[1])]
+                _put(run, _record(m, item, "o2345", approximate=True, timings={"total_s": 3.0 if m == "alpha" else 5.0},
+                                  metrics={"psnr": psnr, "fscore": {"0.05": 90.0}}))
+    bad = run / "records" / "gamma" / "onet" / "i9"
+    bad.mkdir(parents=True)
+    (bad / "record.json").write_text("{not json")
+    bad2 = run / "records" / "gamma" / "onet" / "i8"
+    bad2.mkdir(parents=True)
+    (bad2 / "record.json").write_text(json.dumps({**_record("gamma", "i8", "onet"), "schema": 7}))
+    (run / "run.json").write_text(json.dumps({"svrbench": {"version": "0.1.0"},
+                                              "attribution": ["Method alpha: Doe et al. 2024 <MIT>"]}))
+    return run
+
+
+def _col(t, protocol, metric):
+    return next(j for j, c in enumerate(t.columns) if c.protocol == protocol and c.metric == metric)
+
+
+def test_records_read_and_corrupt_counted(run_dir):
+    run = load_run(run_dir)
+    assert len(run.records) == 3 * 4 + 2 * 2
+    assert len(run.corrupt) == 2
+    reasons = sorted(c.reason for c in run.corrupt)
+    assert reasons[0].startswith("not a schema-1 record: schema 7") and reasons[1].startswith("not valid JSON")
+    r = next(r for r in run.records if r.method == "alpha" and r.item == "i1" and r.protocol == "o2345")
+    assert r.metrics["psnr"] == float("inf") and r.metrics["fscore@0.05"] == 90.0
+    assert r.run_time_s == 3.0  # no reconstruct_s -> total_s
+
+
+def test_complete_set_means_and_counts(run_dir):
+    t = build_table(load_run(run_dir), ["onet"])
+    assert t.methods == ("alpha", "beta_net", "gamma")
+    j = _col(t, "onet", "chamfer_l1")
+    s = t.stats[j]
+    # i2: beta_net failed; i3: gamma chamfer_l1 null -> complete set {i0, i1}
+    assert s.complete == ("i0", "i1") and s.n == 2 and s.missing == 2
+    assert dict(s.left_out) == {"i2": ("beta_net failed",), "i3": ("gamma CD-L1 null: open mesh",)}
+    assert t.cells[("alpha", j)].mean == pytest.approx(0.015)
+    assert t.cells[("beta_net", j)].mean == pytest.approx(0.06)
+    # n = 2: bootstrap means are v0, (v0+v1)/2, v1 with p = 1/4, 1/2, 1/4 -> the 95% interval is [v0, v1]
+    c = t.cells[("alpha", j)]
+    assert (c.lo, c.hi) == pytest.approx((0.01, 0.02))
+    jf = _col(t, "onet", "fscore@0.01")
+    assert t.stats[jf].complete == ("i0", "i1", "i3") and t.stats[jf].missing == 1
+    assert t.cells[("gamma", jf)].mean == pytest.approx((10 + 20 + 40) / 3)
+    assert t.cells[("alpha", _col(t, "onet", "fscore@0.02"))].mean == pytest.approx((55 + 65 + 85) / 3)
+    jl = _col(t, "onet", "lpips")
+    assert t.stats[jl].n == 0 and t.stats[jl].missing == 4 and t.stats[jl].all_null_reason == "weights unavailable"
+    assert cell_texts(t)[("alpha", jl)] == "— (weights unavailable)"
+    # directions and median times (reconstruct_s over ok records)
+    assert t.columns[j].arrow == "↓" and t.columns[jf].arrow == "↑"
+    assert t.times["alpha"] == pytest.approx(0.25) and t.times["beta_net"] == pytest.approx(20.0)
+    assert t.best(j) == {"alpha"} and t.best(jf) == {"alpha"}
+
+
+def test_psnr_cap_and_main_table(run_dir):
+    main, per = build_tables(load_run(run_dir))
+    assert set(per) == {"o2345", "onet"} and main.multi_protocol
+    j = _col(main, "o2345", "psnr")
+    assert main.cells[("alpha", j)].mean == pytest.approx((20.0 + PSNR_CAP_DB) / 2)
+    assert main.stats[j].capped == 1 and main.stats[j].methods == ("alpha", "beta_net")
+    assert main.cells[("gamma", j)] is None  # gamma never ran o2345
+    assert any("capped at 100 dB" in n and "1 value(s)" in n for n in main.notes)
+    assert any("APPROXIMATE" in n for n in main.notes)
+    assert [c.metric for c in per["onet"].columns] == ["chamfer_l1", "fscore@0.01", "fscore@0.02", "lpips"]
+
+
+def test_metric_filter_and_determinism(run_dir):
+    run = load_run(run_dir)
+    t = build_table(run, None, ["fscore"])
+    assert {c.metric for c in t.columns} == {"fscore@0.01", "fscore@0.02", "fscore@0.05"}
+    assert to_markdown(t) == to_markdown(build_table(run, None, ["fscore"]))
+    assert to_csv(t) == to_csv(build_table(load_run(run_dir), None, ["fscore"]))
+
+
+def test_bootstrap_matches_normal_interval():
+    x = np.arange(100, dtype=float)
+    lo, hi = bootstrap_ci(x)
+    se = x.std() / np.sqrt(x.size)
+    assert lo == pytest.approx(x.mean() - 1.96 * se, abs=0.6) and hi == pytest.approx(x.mean() + 1.96 * se, abs=0.6)
+    assert bootstrap_ci(x) == (lo, hi)
+    s = summarize([3.0, 1.0, 2.0, 10.0])
+    assert s.mean == 4.0 and s.median == 2.5 and s.n == 4 and s.lo <= s.mean <= s.hi
+    assert bootstrap_ci([5.0]) == (5.0, 5.0)
+
+
+def test_markdown_columns_line_up(run_dir):
+    main, _ = build_tables(load_run(run_dir))
+    md = to_markdown(main)
+    rows = [ln for ln in md.splitlines() if ln.startswith("|")]
+    counts = {len(re.findall(r"(?<!\\)\|", ln)) for ln in rows}
+    assert len(counts) == 1 and counts.pop() == len(main.columns) + 3  # method + cols + time -> +1 pipes
+    assert len(rows) == 2 + len(main.methods) + 2
+    assert "onet: F@0.01 ↑" in rows[0] and "| n |" in md and "| missing |" in md
+
+
+def test_latex_booktabs_and_escaping(run_dir):
+    main, per = build_tables(load_run(run_dir))
+    for t in (main, per["onet"]):
+        tex = to_latex(t)
+        for rule in (r"\toprule", r"\midrule", r"\bottomrule"):
+            assert rule in tex
+        assert r"beta\_net" in tex and "beta_net" not in tex
+        assert r"$\downarrow$" in tex and r"$\uparrow$" in tex and "↓" not in tex
+        ncol = len(t.columns) + 2
+        body = [ln for ln in tex.splitlines() if ln.startswith(("alpha", "gamma", "beta"))]
+        assert body and all(len(re.findall(r"(?<!\\)&", ln)) == ncol - 1 for ln in body)
+    assert r"\multicolumn{4}{c}{onet}" in to_latex(main)
+
+
+def test_html_report(run_dir):
+    run = load_run(run_dir)
+    main, per = build_tables(run)
+    html = render_report(run, main, per)
+    assert html.count("<svg") == 2 and "<polyline" in html  # alpha's trace draws a curve
+    texts = cell_texts(per["onet"])
+    assert texts[("alpha", 0)] in html and "0.0150 [0.0100, 0.0200]" == texts[("alpha", 0)]
+    assert "Doe et al. 2024 &lt;MIT&gt;" in html  # attribution, escaped
+    assert "approximate preset" in html and "RuntimeError: boom" in html and "not valid JSON" in html
+
+
+def test_svg_log_axis_positions():
+    svg = work_precision_svg({"a": (0.1, 1.0), "b": (10.0, 2.0)}, ylabel="CD")
+    cx = [float(v) for v in re.findall(r'<circle cx="([\d.]+)" cy="[\d.]+" r="5" fill="#[0-9a-f]+" stroke', svg)]
+    ticks = {t: float(x) for x, t in re.findall(r'<line x1="([\d.]+)" y1="20"[^>]*/><text[^>]*>([\d.e+-]+)</text>', svg)}
+    assert ticks["1"] == pytest.approx((cx[0] + cx[1]) / 2, abs=0.15)  # 1 s halfway between 0.1 s and 10 s
+
+
+def test_cli_writes_and_prints(run_dir, tmp_path, capsys):
+    from svrbench.bench.cli import main
+
+    assert main(["table", str(run_dir)]) == 0
+    out = capsys.readouterr()
+    assert "| method |" in out.out and "beta_net" in out.out
+    assert "2 unreadable record file(s)" in out.err
+    for name in ("main.csv", "main.md", "main.tex", "report.html", "protocol_onet.tex"):
+        assert (run_dir / "tables" / name).is_file()
+    assert main(["table", str(run_dir), "--out", str(tmp_path / "o"), "--format", "md", "--metrics", "psnr"]) == 0
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["main.md", "protocol_o2345.md"]
+    assert "PSNR" in (tmp_path / "o" / "main.md").read_text()
+    assert main(["table", str(run_dir), "--metrics", "nosuch"]) == 2
+
+
+def test_empty_run_dir_is_input_error(tmp_path, capsys):
+    (tmp_path / "empty" / "records").mkdir(parents=True)
+    with pytest.raises(InputError) as e:
+        load_run(tmp_path / "empty")
+    assert str(tmp_path / "empty") in str(e.value)
+    from svrbench.bench.cli import main
+
+    assert main(["table", str(tmp_path / "empty")]) == 2
+    assert str(tmp_path / "empty") in capsys.readouterr().err
