@@ -52,6 +52,8 @@ def _learned(name: str, a, b):
         return None, "not-implemented"
     try:
         v, reason = fn(a, b)
+    except InputError as e:  # e.g. an image too small for the network
+        return None, e.problem
     except Exception as e:  # a learned metric failing must not take the others down
         return None, f"error: {type(e).__name__}: {e}"
     return (None if v is None else float(v)), reason
