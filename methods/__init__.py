@@ -1,1 +1,13 @@
-"""svrbench.methods."""
+"""svrbench.methods: the method plug-in interface, registry and built-in methods.
+
+Importing this package is light (no mesh libraries); methods are imported when built.
+"""
+
+from .base import Method, MethodContext, MethodInfo, Reconstruction, TraceStep
+from .errors import MethodFailed, MethodTimeout
+from .registry import (MethodEntry, Registry, default_registry, get_method, list_methods, register_config_methods,
+                       register_external, reset_default_registry)
+
+__all__ = ["Method", "MethodContext", "MethodInfo", "Reconstruction", "TraceStep", "MethodFailed", "MethodTimeout",
+           "MethodEntry", "Registry", "default_registry", "get_method", "list_methods", "register_config_methods",
+           "register_external", "reset_default_registry"]

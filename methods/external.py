@@ -1,0 +1,193 @@
+"""``external``: run a command (argv list, never a shell string) that writes a mesh.
+
+Spec (from a run config ``[[methods]]`` entry, or options of ``external``):
+
+- ``command``: list of strings; each element may hold placeholders ``{image}`` (RGB PNG of the
+  reference view), ``{mask}`` (mask PNG, 255 on the object), ``{camera}`` (camera JSON,
+  ``Camera.to_dict``), ``{workdir}``, ``{out}`` (where the mesh must be written), ``{seed}``,
+  ``{item_id}``. ``{{``/``}}`` are literal braces.
+- ``out``: output mesh path template (default ``"{workdir}/mesh.glb"``).
+- ``cwd``: working directory template (default ``"{workdir}"``); ``env``: variables added to the
+  inherited environment; ``timeout_s``: wall-clock limit (default 3600).
+- ``output_frame`` (default ``"y-up"``), ``version``, ``description``, ``needs``, ``resources``.
+
+The command runs in its own process group with stdout/stderr captured to
+``workdir/external.stdout.log`` / ``external.stderr.log``. On timeout the whole group is killed
+and :class:`MethodTimeout` raised; a non-zero exit or a missing/empty mesh raises
+:class:`MethodFailed` with the tail of stderr. A file ``workdir/timings.json`` (a JSON object of
+seconds) written by the command is merged into the timings.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import string
+import subprocess
+import time
+from pathlib import Path
+from typing import Mapping
+
+from svrbench.datasets.errors import InputError
+
+from .errors import MethodFailed, MethodTimeout
+
+PLACEHOLDERS = ("image", "mask", "camera", "workdir", "out", "seed", "item_id")
+_KEYS = ("command", "out", "cwd", "env", "timeout_s", "output_frame", "version", "description", "needs",
+         "resources", "id")
+
+
+def _fields(template: str, where: str) -> list[str]:
+    try:
+        return [f for _, f, _, _ in string.Formatter().parse(template) if f is not None]
+    except ValueError as e:
+        raise InputError(where, f"bad placeholder syntax in {template!r}: {e}") from None
+
+
+def validate_spec(spec: dict, where: str = "external") -> dict:
+    """Check an external spec (types, known keys and placeholders); returns it with defaults."""
+    unknown = sorted(set(spec) - set(_KEYS))
+    if unknown:
+        raise InputError(where, f"unknown keys {unknown}; known: {', '.join(_KEYS)}")
+    cmd = spec.get("command")
+    if isinstance(cmd, str) or not isinstance(cmd, (list, tuple)) or not cmd or \
+            not all(isinstance(c, (str, int, float)) for c in cmd):
+        raise InputError(where, "'command' must be a non-empty list of strings (an argv list, not a shell string)")
+    out = {"out": "{workdir}/mesh.glb", "cwd": "{workdir}", "env": {}, "timeout_s": 3600.0,
+           "output_frame": "y-up", "version": "external", "description": "", "needs": ("mask", "camera"),
+           "resources": {}, **spec}
+    out["command"] = [str(c) for c in cmd]
+    for t in [*out["command"], str(out["out"]), str(out["cwd"])]:
+        bad = [f for f in _fields(t, where) if f not in PLACEHOLDERS]
+        if bad:
+            raise InputError(where, f"unknown placeholder {{{bad[0]}}} in {t!r}; known: "
+                             + ", ".join("{" + p + "}" for p in PLACEHOLDERS))
+    if not isinstance(out["env"], Mapping):
+        raise InputError(where, "'env' must be a table of strings")
+    out["env"] = {str(k): str(v) for k, v in out["env"].items()}
+    try:
+        out["timeout_s"] = float(out["timeout_s"])
+    except (TypeError, ValueError):
+        raise InputError(where, f"'timeout_s' must be a number, got {out['timeout_s']!r}") from None
+    if not (out["timeout_s"] > 0 and math.isfinite(out["timeout_s"])):
+        raise InputError(where, f"'timeout_s' must be > 0, got {out['timeout_s']}")
+    from svrbench.datasets.frames import frame_matrix
+
+    try:
+        frame_matrix(str(out["output_frame"]))
+    except InputError as e:
+        raise InputError(where, e.problem) from None
+    out["needs"] = tuple(out["needs"])
+    return out
+
+
+def _tail(path: Path, n_chars: int = 2000) -> str:
+    try:
+        text = path.read_text(errors="replace")
+    except OSError:
+        return ""
+    text = text.strip()
+    return ("..." + text[-n_chars:]) if len(text) > n_chars else text
+
+
+class ExternalMethod:
+    """A method that is a command; see the module docstring for the spec."""
+
+    def __init__(self, command, id: str = "external", **spec):
+        self._spec = validate_spec({"command": command, **spec}, where=f"method {id!r}")
+        self.id = id
+
+    def info(self):
+        from .base import MethodInfo
+
+        s = self._spec
+        return MethodInfo(id=self.id, version=str(s["version"]), needs=tuple(s["needs"]),
+                          output_frame=str(s["output_frame"]), resources=dict(s["resources"]),
+                          description=str(s["description"]) or f"external command {s['command'][0]}")
+
+    def _write_inputs(self, view, workdir: Path) -> dict[str, str]:
+        import numpy as np
+        from PIL import Image
+
+        d = workdir / "input"
+        d.mkdir(parents=True, exist_ok=True)
+        paths = {"image": d / "image.png", "mask": d / "mask.png", "camera": d / "camera.json"}
+        rgb = np.clip(np.asarray(view.rgb, dtype=np.float32) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        Image.fromarray(rgb).save(paths["image"])
+        Image.fromarray(np.asarray(view.mask, bool).astype(np.uint8) * 255).save(paths["mask"])
+        cam = view.camera.to_dict() if view.camera is not None else None
+        paths["camera"].write_text(json.dumps(cam, indent=2) + "\n")
+        return {k: str(v) for k, v in paths.items()}
+
+    def reconstruct(self, view, workdir: Path, context=None):
+        from .base import MethodContext, Reconstruction
+
+        ctx = context or MethodContext()
+        workdir = Path(workdir).resolve()
+        workdir.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        subs = self._write_inputs(view, workdir)
+        subs.update(workdir=str(workdir), seed=str(ctx.seed), item_id=str(ctx.options.get("item_id", "item")))
+        subs["out"] = str(self._spec["out"]).format_map(subs)
+        argv = [c.format_map(subs) for c in self._spec["command"]]
+        cwd = Path(str(self._spec["cwd"]).format_map(subs))
+        cwd.mkdir(parents=True, exist_ok=True)
+        out = Path(subs["out"])
+        if not out.is_absolute():
+            out = cwd / out
+        if out.exists():
+            out.unlink()  # never read back a stale mesh
+        env = {**os.environ, **self._spec["env"]}
+        log_out, log_err = workdir / "external.stdout.log", workdir / "external.stderr.log"
+        t_in = time.perf_counter()
+        timeout = float(self._spec["timeout_s"])
+        with open(log_out, "wb") as fo, open(log_err, "wb") as fe:
+            try:
+                proc = subprocess.Popen(argv, cwd=cwd, env=env, stdout=fo, stderr=fe, stdin=subprocess.DEVNULL,
+                                        start_new_session=True)
+            except OSError as e:
+                raise MethodFailed(f"{self.id}: cannot start {argv[0]!r}: {e}") from None
+            try:
+                rc = proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                _kill_group(proc)
+                raise MethodTimeout(f"{self.id}: command {argv[0]!r} ran past its {timeout:g} s limit and was "
+                                    f"killed; stderr tail: {_tail(log_err) or '(empty)'}") from None
+        run_s = time.perf_counter() - t_in
+        if rc != 0:
+            raise MethodFailed(f"{self.id}: command {argv[0]!r} exited with status {rc}; stderr tail: "
+                               f"{_tail(log_err) or '(empty)'}")
+        if not out.is_file() or out.stat().st_size == 0:
+            what = "an empty file" if out.is_file() else "no mesh"
+            raise MethodFailed(f"{self.id}: command {argv[0]!r} exited 0 but wrote {what} at {out}; "
+                               f"stderr tail: {_tail(log_err) or '(empty)'}")
+        timings = {"inputs_s": t_in - t0, "command_s": run_s}
+        extra = workdir / "timings.json"
+        if extra.is_file():
+            try:
+                timings.update({f"method_{k}": float(v) for k, v in json.loads(extra.read_text()).items()})
+            except (ValueError, TypeError, AttributeError):
+                pass  # a malformed timings file is ignored; the measured wall time stands
+        timings["total_s"] = time.perf_counter() - t0
+        return Reconstruction(mesh_path=str(out), frame=str(self._spec["output_frame"]), timings=timings,
+                              camera=view.camera, meta={"argv": argv, "returncode": rc,
+                                                        "stdout_log": str(log_out), "stderr_log": str(log_err)})
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGTERM the process group, then SIGKILL after 2 s if anything is left."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        return
+    try:
+        proc.wait(timeout=2.0)
+    except subprocess.TimeoutExpired:
+        pass
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()

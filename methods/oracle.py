@@ -1,0 +1,127 @@
+"""``oracle``: the GT mesh itself, optionally perturbed in declared ways (validates alignment and metrics).
+
+Order of operations on the GT (canonical frame, as loaded by ``load_mesh(gt_path, gt_frame)``):
+
+1. ``decimate`` (target face fraction in (0, 1]): quadric edge collapse (pymeshlab; trimesh's
+   fast-simplification if pymeshlab is missing);
+2. ``sigma`` (world units): each vertex moved along its area-weighted normal by N(0, sigma²),
+   seeded by ``seed`` (default: the context seed);
+3. the similarity transform ``x' = scale * R_y(yaw_deg) @ M @ x + translation``, where ``M`` is
+   ``diag(-1, 1, 1)`` when ``mirror`` is true (winding flipped, so normals stay outward).
+
+The 4x4 transform is reported in ``Reconstruction.meta["transform"]``. Output: GLB, canonical frame.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from svrbench.datasets.errors import InputError
+
+from ._meshout import Stopwatch, write_mesh_glb
+from .base import MethodContext, MethodInfo, Reconstruction
+from .errors import MethodFailed
+
+
+def similarity_matrix(scale: float = 1.0, yaw_deg: float = 0.0, translation=(0.0, 0.0, 0.0),
+                      mirror: bool = False) -> np.ndarray:
+    """4x4 ``T`` with ``T @ [x, 1] = scale * R_y(yaw) @ diag(-1 if mirror, 1, 1) @ x + translation``.
+
+    ``R_y(yaw)`` rotates +Z toward +X for positive yaw (the camera azimuth direction)."""
+    a = math.radians(yaw_deg)
+    r = np.array([[math.cos(a), 0.0, math.sin(a)], [0.0, 1.0, 0.0], [-math.sin(a), 0.0, math.cos(a)]])
+    m = np.diag([-1.0 if mirror else 1.0, 1.0, 1.0])
+    t = np.eye(4)
+    t[:3, :3] = scale * r @ m
+    t[:3, 3] = np.asarray(translation, dtype=np.float64).reshape(3)
+    return t
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray, str]:
+    """Quadric edge-collapse to about ``fraction`` of the faces; returns (V, F, engine name)."""
+    target = max(4, int(round(len(faces) * fraction)))
+    try:
+        import pymeshlab
+    except ImportError:
+        import trimesh
+
+        m = trimesh.Trimesh(vertices, faces, process=False).simplify_quadric_decimation(face_count=target)
+        return np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64), "trimesh"
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=vertices, face_matrix=faces.astype(np.int32)))
+    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=target, preservenormal=True, preservetopology=True)
+    m = ms.current_mesh()
+    return np.asarray(m.vertex_matrix(), np.float64), np.asarray(m.face_matrix(), np.int64), "pymeshlab"
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (V,3); zero for isolated vertices."""
+    tri = vertices[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # length = 2 * area
+    vn = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(vn, faces[:, k], fn)
+    n = np.linalg.norm(vn, axis=1, keepdims=True)
+    return np.divide(vn, n, out=np.zeros_like(vn), where=n > 0)
+
+
+class OracleMethod:
+    """GT mesh under a declared similarity transform, surface noise and decimation (see module doc)."""
+
+    def __init__(self, scale: float = 1.0, yaw_deg: float = 0.0, translation=(0.0, 0.0, 0.0), mirror: bool = False,
+                 sigma: float = 0.0, decimate: float = 1.0, seed: int | None = None):
+        where = "method 'oracle'"
+        try:
+            self.scale, self.yaw_deg, self.sigma, self.fraction = float(scale), float(yaw_deg), float(sigma), \
+                float(decimate)
+            self.translation = tuple(float(t) for t in np.asarray(translation, dtype=float).reshape(3))
+        except (TypeError, ValueError):
+            raise InputError(where, "scale, yaw_deg, sigma, decimate must be numbers and translation three numbers") \
+                from None
+        if not (self.scale > 0 and math.isfinite(self.scale)):
+            raise InputError(where, f"scale must be > 0, got {scale}")
+        if not (self.sigma >= 0 and math.isfinite(self.sigma)):
+            raise InputError(where, f"sigma must be >= 0, got {sigma}")
+        if not 0 < self.fraction <= 1:
+            raise InputError(where, f"decimate is a face fraction in (0, 1], got {decimate}")
+        self.mirror, self.seed = bool(mirror), seed
+
+    def info(self) -> MethodInfo:
+        return MethodInfo(id="oracle", version="1", needs=("gt_mesh",), output_frame="y-up",
+                          resources={"gpu": 0, "ram_gb": 1}, description="the GT mesh under declared perturbations")
+
+    @property
+    def transform(self) -> np.ndarray:
+        return similarity_matrix(self.scale, self.yaw_deg, self.translation, self.mirror)
+
+    def reconstruct(self, view, workdir: Path, context: MethodContext | None = None) -> Reconstruction:
+        from svrbench.datasets.meshio import load_mesh
+
+        ctx = context or MethodContext()
+        if not ctx.gt_path:
+            raise MethodFailed("oracle: needs the GT mesh (context.gt_path is not set)")
+        sw = Stopwatch()
+        gt = load_mesh(ctx.gt_path, ctx.gt_frame)
+        v, f = gt.vertices, gt.faces
+        sw.lap("load")
+        meta: dict[str, object] = {"gt_path": str(ctx.gt_path), "gt_frame": ctx.gt_frame}
+        if self.fraction < 1:
+            v, f, engine = decimate(v, f, self.fraction)
+            meta["decimation"] = {"fraction": self.fraction, "faces": int(len(f)), "engine": engine}
+            sw.lap("decimate")
+        if self.sigma > 0:
+            rng = np.random.default_rng(ctx.seed if self.seed is None else self.seed)
+            v = v + vertex_normals(v, f) * rng.normal(0.0, self.sigma, size=(len(v), 1))
+            meta["noise"] = {"sigma": self.sigma, "seed": int(ctx.seed if self.seed is None else self.seed)}
+        t = self.transform
+        v = v @ t[:3, :3].T + t[:3, 3]
+        if np.linalg.det(t[:3, :3]) < 0:
+            f = f[:, ::-1]
+        meta["transform"] = t.tolist()
+        out = write_mesh_glb(Path(workdir) / "mesh.glb", v, f)
+        sw.lap("write")
+        return Reconstruction(mesh_path=str(out), frame="y-up", timings=sw.timings(),
+                              camera=getattr(view, "camera", None), meta=meta)

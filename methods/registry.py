@@ -1,0 +1,190 @@
+"""The method registry: ids -> lazily imported method factories.
+
+Three sources, in the manner of NerfBaselines and lm-evaluation-harness:
+
+- ``builtin``: the methods shipped here, registered as ``"module:attr"`` strings (listing them
+  imports nothing beyond this module);
+- ``entry-point``: third-party packages declaring ``[project.entry-points."svrbench.methods"]
+  my-method = "my_pkg.svr:MyMethod"`` (read with :func:`importlib.metadata.entry_points`; the
+  target is imported only by :func:`get_method`);
+- ``config``: external commands declared in a run config (``[[methods]] id=..., command=[...]``),
+  added with :func:`register_external`.
+
+An id registered twice raises :class:`InputError`; an unknown id raises :class:`InputError` with a
+did-you-mean suggestion. A target ``"module:attr"`` names a class or factory called with the
+method's options as keyword arguments; it must return an object with ``info()`` and
+``reconstruct(view, workdir, context)``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import re
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from svrbench.datasets.errors import InputError
+
+from .errors import MethodFailed, MethodTimeout  # noqa: F401  (re-exported for the runner)
+
+ENTRY_POINT_GROUP = "svrbench.methods"
+SOURCES = ("builtin", "entry-point", "config")
+_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
+
+# id -> (target, one-line description). Nothing here is imported until get_method().
+BUILTINS: dict[str, tuple[str, str]] = {
+    "oracle": ("svrbench.methods.oracle:OracleMethod",
+               "the GT mesh, optionally transformed / noised / decimated (validates alignment and metrics)"),
+    "ellipsoid": ("svrbench.methods.ellipsoid:EllipsoidMethod",
+                  "ellipsoid fitted to the reference silhouette and camera (MeTTA's no-initial-mesh ablation)"),
+    "hull1v": ("svrbench.methods.hull1v:Hull1VMethod",
+               "single-view silhouette cone carved by an inflation depth prior (lower-bound baseline)"),
+    "precomputed": ("svrbench.methods.precomputed:PrecomputedMethod",
+                    "reads <root>/<item_id>.{glb,obj,ply} made elsewhere"),
+    "external": ("svrbench.methods.external:ExternalMethod",
+                 "runs a command template (argv list) that writes a mesh"),
+}
+
+
+@dataclass(frozen=True)
+class MethodEntry:
+    """One registered method. ``target``: ``"module:attr"`` (or ``"external:<argv0>"`` for config
+    commands); ``source``: builtin | entry-point | config; ``spec``: the config dict of an external."""
+
+    id: str
+    target: str
+    source: str
+    description: str = ""
+    spec: Mapping[str, object] = field(default_factory=dict)
+
+
+class Registry:
+    """A set of :class:`MethodEntry` keyed by id. Entry points are read once, on first use."""
+
+    def __init__(self, builtins: Mapping[str, tuple[str, str]] | None = None, entry_points: bool = True):
+        self._entries: dict[str, MethodEntry] = {}
+        self._want_eps = entry_points
+        self._eps_loaded = False
+        for mid, (target, desc) in (BUILTINS if builtins is None else builtins).items():
+            self.register(mid, target, "builtin", desc)
+
+    # --- registration ------------------------------------------------------------------------
+    def register(self, id: str, target: str, source: str = "builtin", description: str = "",
+                 spec: Mapping[str, object] | None = None) -> MethodEntry:
+        if not isinstance(id, str) or not _ID_RE.match(id):
+            raise InputError("method registry", f"bad method id {id!r}: use letters, digits, '_', '-', '.'")
+        if source not in SOURCES:
+            raise InputError("method registry", f"unknown source {source!r}; one of {', '.join(SOURCES)}")
+        if source != "config" and (not isinstance(target, str) or ":" not in target):
+            raise InputError(f"method {id!r}", f"target {target!r} must be 'module:attr'")
+        if id in self._entries:
+            old = self._entries[id]
+            raise InputError("method registry", f"method id {id!r} from {source} ({target}) collides with the "
+                             f"{old.source} method {id!r} ({old.target}); choose another id")
+        entry = MethodEntry(id, target, source, description, dict(spec or {}))
+        self._entries[id] = entry
+        return entry
+
+    def register_external(self, id: str, spec: Mapping[str, object]) -> MethodEntry:
+        """Register a config-declared external command; ``spec`` holds at least ``command`` (argv list)."""
+        from .external import validate_spec  # light: stdlib only
+
+        spec = validate_spec(dict(spec), where=f"methods.{id}")
+        argv0 = str(spec["command"][0])
+        return self.register(id, f"external:{argv0}", "config", str(spec.get("description", "")), spec)
+
+    def _load_entry_points(self) -> None:
+        if self._eps_loaded or not self._want_eps:
+            return
+        self._eps_loaded = True
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            dist = getattr(ep, "dist", None)
+            desc = f"from package {dist.name}" if dist is not None and getattr(dist, "name", None) else ""
+            self.register(ep.name, ep.value, "entry-point", desc)
+
+    # --- look-up -------------------------------------------------------------------------------
+    def entries(self) -> list[MethodEntry]:
+        self._load_entry_points()
+        return sorted(self._entries.values(), key=lambda e: (SOURCES.index(e.source), e.id))
+
+    def entry(self, id: str) -> MethodEntry:
+        self._load_entry_points()
+        if id not in self._entries:
+            close = difflib.get_close_matches(str(id), list(self._entries), n=3, cutoff=0.5)
+            hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+            raise InputError("method", f"unknown method {id!r}{hint} (known: {', '.join(sorted(self._entries))})")
+        return self._entries[id]
+
+    def get(self, id: str, **options):
+        """Build the method ``id`` with ``options`` (keyword arguments of its factory)."""
+        e = self.entry(id)
+        if e.source == "config":
+            from .external import ExternalMethod
+
+            return ExternalMethod(**{**e.spec, **options, "id": e.id})
+        factory = _import_target(e)
+        try:
+            method = factory(**options)
+        except TypeError as err:  # unknown / missing option
+            raise InputError(f"method {id!r}", f"bad options {sorted(options)}: {err}") from None
+        if not (callable(getattr(method, "info", None)) and callable(getattr(method, "reconstruct", None))):
+            raise InputError(f"method {id!r}", f"{e.target} did not return a method (needs info() and reconstruct())")
+        return method
+
+
+def _import_target(e: MethodEntry):
+    mod_name, _, attr = e.target.partition(":")
+    try:
+        obj = importlib.import_module(mod_name)
+    except ImportError as err:
+        raise InputError(f"method {e.id!r}", f"cannot import {mod_name!r} ({e.source}): {err}") from None
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise InputError(f"method {e.id!r}", f"{mod_name!r} has no attribute {attr!r}") from None
+    return obj
+
+
+_DEFAULT: Registry | None = None
+
+
+def default_registry() -> Registry:
+    """The process-wide registry (built-ins + entry points + whatever configs registered)."""
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = Registry()
+    return _DEFAULT
+
+
+def reset_default_registry() -> None:
+    """Forget config registrations and re-read entry points on next use (tests, new configs)."""
+    global _DEFAULT
+    _DEFAULT = None
+
+
+def list_methods() -> list[MethodEntry]:
+    return default_registry().entries()
+
+
+def get_method(id: str, **options):
+    return default_registry().get(id, **options)
+
+
+def register_external(id: str, spec: Mapping[str, object]) -> MethodEntry:
+    return default_registry().register_external(id, spec)
+
+
+def register_config_methods(methods: list[Mapping[str, object]], where: str = "config") -> list[MethodEntry]:
+    """Register the ``[[methods]]`` entries of a run config that declare a ``command``."""
+    out = []
+    for i, m in enumerate(methods):
+        if not isinstance(m, Mapping) or "id" not in m:
+            raise InputError(f"{where}: methods[{i}]", "each [[methods]] entry needs an 'id'")
+        if "command" in m:
+            spec = {k: v for k, v in m.items() if k != "id"}
+            out.append(register_external(str(m["id"]), spec))
+    return out
