@@ -19,7 +19,7 @@ import numpy as np
 from svrbench.datasets.meshio import LoadedMesh, load_mesh
 
 from .normalize import normalization
-from .protocol import GEOMETRY_METRICS, Protocol
+from .protocol import GEOMETRY_METRICS, MetricSpec, Protocol
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,35 @@ def _similarity_matrix(center: np.ndarray, scale: float) -> np.ndarray:
     return m
 
 
+def derive_metrics(pred_points: np.ndarray, pred_normals: np.ndarray, gt_points: np.ndarray,
+                   gt_normals: np.ndarray, spec: MetricSpec, wanted: tuple[str, ...]) -> dict:
+    """Every requested distance metric from one pair of nearest-neighbour arrays, under ``spec``'s
+    conventions. Points (N,3)/(M,3) float64 in the protocol's normalised units; ``volume_iou`` is
+    left None here (it needs the meshes)."""
+    from svrbench import metrics as M
+
+    out: dict = {m: None for m in GEOMETRY_METRICS}
+    if not any(m != "volume_iou" for m in wanted):
+        return out
+    nn = M.nn_distances(pred_points, gt_points)
+    if "accuracy" in wanted:
+        out["accuracy"] = float(M.accuracy(nn))
+    if "completeness" in wanted:
+        out["completeness"] = float(M.completeness(nn))
+    if "chamfer_l1" in wanted:
+        out["chamfer_l1"] = float(M.chamfer_l1(nn, combine=spec.chamfer_l1_combine))
+    if "chamfer_l2" in wanted:
+        out["chamfer_l2"] = float(M.chamfer_l2(nn, combine=spec.chamfer_l2_combine)) * spec.chamfer_l2_scale
+    if "fscore" in wanted:
+        fs = M.fscore(nn, spec.fscore_thresholds, op=spec.fscore_op, on=spec.fscore_on)
+        out["fscore"] = {repr(float(k)): float(v.fscore) for k, v in fs.items()}
+    if "normal_consistency" in wanted:
+        out["normal_consistency"] = float(M.normal_consistency(pred_normals, gt_normals, nn))
+    if "hausdorff" in wanted:
+        out["hausdorff"] = float(M.hausdorff(nn))
+    return out
+
+
 def evaluate_files(pred_path: str | Path, gt_path: str | Path, protocol: Protocol, pred_frame: str = "y-up",
                    gt_frame: str = "y-up") -> EvalResult:
     t0 = time.perf_counter()
@@ -70,17 +99,21 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
     n_pred = n_gt if nz.apply == "gt" else normalization(pred.vertices, nz.center, nz.scale, nz.size)
     gv, pv = n_gt.apply(gt.vertices), n_pred.apply(pred.vertices)
 
-    # -- sample -------------------------------------------------------------------------------
+    # -- sample (only if a distance metric or the alignment needs points) ---------------------
     t = time.perf_counter()
     s = protocol.sampling
-    gs = M.sample_surface(gv, gt.faces, s.n, seed=s.seed, method=s.method)
-    ps = M.sample_surface(pv, pred.faces, s.n, seed=s.seed + 1, method=s.method)
+    if any(m != "volume_iou" for m in wanted) or protocol.alignment is not None:
+        gs = M.sample_surface(gv, gt.faces, s.n, seed=s.seed, method=s.method)
+        ps = M.sample_surface(pv, pred.faces, s.n, seed=s.seed + 1, method=s.method)
+        p_pts, p_nrm = ps.points, ps.normals
+    else:
+        gs = ps = p_pts = p_nrm = None
+        skipped["sampling"] = "no distance metric and no alignment asked"
     timings["sample_s"] = time.perf_counter() - t
 
     # -- align --------------------------------------------------------------------------------
     t = time.perf_counter()
     align_m = np.eye(4)
-    p_pts, p_nrm = ps.points, ps.normals
     alignment = None
     if protocol.alignment is not None:
         from .align import AlignSettings, align
@@ -100,25 +133,8 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
     # -- metrics from one pair of NN arrays ---------------------------------------------------
     t = time.perf_counter()
     ms = protocol.metrics
-    out: dict = {m: None for m in GEOMETRY_METRICS}
-    need_nn = any(m != "volume_iou" for m in wanted)
-    if need_nn:
-        nn = M.nn_distances(p_pts, gs.points)
-        if "accuracy" in wanted:
-            out["accuracy"] = float(M.accuracy(nn))
-        if "completeness" in wanted:
-            out["completeness"] = float(M.completeness(nn))
-        if "chamfer_l1" in wanted:
-            out["chamfer_l1"] = float(M.chamfer_l1(nn, combine=ms.chamfer_l1_combine))
-        if "chamfer_l2" in wanted:
-            out["chamfer_l2"] = float(M.chamfer_l2(nn, combine=ms.chamfer_l2_combine)) * ms.chamfer_l2_scale
-        if "fscore" in wanted:
-            fs = M.fscore(nn, ms.fscore_thresholds, op=ms.fscore_op, on=ms.fscore_on)
-            out["fscore"] = {repr(float(k)): float(v.fscore) for k, v in fs.items()}
-        if "normal_consistency" in wanted:
-            out["normal_consistency"] = float(M.normal_consistency(p_nrm, gs.normals, nn))
-        if "hausdorff" in wanted:
-            out["hausdorff"] = float(M.hausdorff(nn))
+    out = (derive_metrics(p_pts, p_nrm, gs.points, gs.normals, ms, wanted) if gs is not None
+           else {m: None for m in GEOMETRY_METRICS})
     if "volume_iou" in wanted:
         pv_al = pv @ align_m[:3, :3].T + align_m[:3, 3]
         pf = pred.faces[:, ::-1] if np.linalg.det(align_m[:3, :3]) < 0 else pred.faces

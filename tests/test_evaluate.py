@@ -1,0 +1,153 @@
+"""`svrbench evaluate`: the command-line contract and the stiff and extreme cases."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+from svrbench.bench.cli import main
+from svrbench.bench.evaluate import evaluate_files, evaluate_meshes
+from svrbench.bench.protocol import load_protocol
+from svrbench.datasets import mesh_from_arrays
+
+KEYS = {"accuracy", "completeness", "chamfer_l1", "chamfer_l2", "fscore", "normal_consistency", "hausdorff",
+        "volume_iou"}
+
+
+def asym_mesh():
+    """An asymmetric watertight shape (box + offset sphere + cylinder), longest side about 1."""
+    a = trimesh.creation.box((1.0, 0.4, 0.3))
+    b = trimesh.creation.icosphere(3, 0.25)
+    b.apply_translation((0.35, 0.25, 0.0))
+    c = trimesh.creation.cylinder(0.08, 0.5)
+    c.apply_translation((-0.35, 0.0, 0.2))
+    return trimesh.util.concatenate([a, b, c])
+
+
+def save(mesh, path):
+    mesh.export(path)
+    return str(path)
+
+
+def cli_json(*args, capsys):
+    code = main(["evaluate", *map(str, args), "--json"])
+    out = capsys.readouterr()
+    return code, (json.loads(out.out) if code == 0 else None), out.err
+
+
+def test_contract_keys_and_identity(tmp_path, capsys):
+    gt = save(asym_mesh(), tmp_path / "gt.ply")
+    code, res, _ = cli_json(gt, gt, "--protocol", "onet", "--samples", "20000", capsys=capsys)
+    assert code == 0 and res["status"] == "ok" and res["protocol"] == "onet"
+    assert set(res["metrics"]) >= KEYS
+    assert set(res["timings"]) >= {"load_s", "sample_s", "align_s", "metrics_s"}
+    assert res["alignment"] is None and "alignment" in res["skipped"]
+    m = res["metrics"]
+    assert m["chamfer_l1"] < 0.01 and m["fscore"]["0.01"] > 90 and m["normal_consistency"] > 0.95
+    assert m["volume_iou"] is None and "volume_iou" in res["skipped"]  # onet does not ask it
+
+
+def test_metrics_flag_computes_only_those(tmp_path, capsys):
+    gt = save(asym_mesh(), tmp_path / "gt.obj")
+    code, res, _ = cli_json(gt, gt, "--metrics", "chamfer,fscore", "--fscore-thresholds", "0.02,0.05",
+                            "--samples", "5000", capsys=capsys)
+    m = res["metrics"]
+    assert set(m["fscore"]) == {"0.02", "0.05"}
+    assert m["normal_consistency"] is None and m["hausdorff"] is None and "hausdorff" in res["skipped"]
+    assert m["chamfer_l1"] is not None and m["accuracy"] is not None
+
+
+def test_readable_table_without_json(tmp_path, capsys):
+    gt = save(asym_mesh(), tmp_path / "gt.ply")
+    assert main(["evaluate", gt, gt, "--samples", "2000"]) == 0
+    out = capsys.readouterr().out
+    assert "chamfer_l1" in out and "fscore@0.01" in out
+
+
+@pytest.mark.parametrize("content,problem", [
+    (b"", "file is empty"),
+    (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+     b"element face 1\nproperty list uchar int vertex_indices\nend_header\nnan 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", "NaN"),
+    (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+     b"element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 1 1\n2 2 2\n3 0 1 2\n", "degenerate"),
+    (b"this is not a mesh at all", ""),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, content, problem):
+    gt = save(asym_mesh(), tmp_path / "gt.ply")
+    bad = tmp_path / "bad.ply"
+    bad.write_bytes(content)
+    r = subprocess.run([sys.executable, "-m", "svrbench.bench", "evaluate", str(bad), gt, "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "bad.ply" in lines[0] and problem in lines[0] and "Traceback" not in r.stderr
+    assert r.stdout == ""
+
+
+def test_missing_file_and_unknown_protocol(tmp_path, capsys):
+    gt = save(asym_mesh(), tmp_path / "gt.ply")
+    assert main(["evaluate", str(tmp_path / "nope.obj"), gt]) == 2
+    assert "nope.obj: file not found" in capsys.readouterr().err
+    assert main(["evaluate", gt, gt, "--protocol", "onte"]) == 2
+    assert "did you mean 'onet'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("offset,scale", [(1e6, 1.0), (0.0, 1e-6), (0.0, 1e6), (1e6, 1e-6)])
+def test_far_offsets_and_extreme_scales_do_not_change_metrics(offset, scale):
+    base = asym_mesh()
+    pred = base.copy()
+    pred.apply_translation((0.01, 0.02, 0.0))
+    proto = load_protocol("onet").with_overrides(samples=20000)
+    ref = evaluate_meshes(mesh_from_arrays(pred.vertices, pred.faces), mesh_from_arrays(base.vertices, base.faces), proto)
+    tv = lambda m: m.vertices * scale + offset  # noqa: E731
+    got = evaluate_meshes(mesh_from_arrays(tv(pred), pred.faces), mesh_from_arrays(tv(base), base.faces), proto)
+    for k in ("accuracy", "completeness", "chamfer_l1", "chamfer_l2", "normal_consistency"):
+        assert got.metrics[k] == pytest.approx(ref.metrics[k], rel=1e-6), k
+    assert got.metrics["fscore"] == pytest.approx(ref.metrics["fscore"], rel=1e-6)
+
+
+def test_single_triangle_and_open_mesh(tmp_path):
+    tri = mesh_from_arrays([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    res = evaluate_meshes(tri, tri, load_protocol("convonet").with_overrides(samples=2000))
+    assert res.metrics["chamfer_l1"] < 0.01
+    assert res.metrics["volume_iou"] is None and "watertight" in res.skipped["volume_iou"]
+
+
+def test_concentric_spheres_end_to_end(tmp_path):
+    outer, inner = trimesh.creation.icosphere(5, 1.0), trimesh.creation.icosphere(5, 0.8)
+    p = load_protocol("onet").with_overrides(samples=50000)
+    res = evaluate_files(save(inner, tmp_path / "i.ply"), save(outer, tmp_path / "o.ply"), p)
+    # GT longest side 2 -> normalised by 1/2: gap 0.2 becomes 0.1
+    assert res.metrics["chamfer_l1"] == pytest.approx(0.1, rel=0.02)
+
+
+def test_mirrored_prediction_with_declared_frame(tmp_path, capsys):
+    m = asym_mesh()
+    mirrored = m.copy()
+    mirrored.vertices[:, 0] *= -1
+    mirrored.invert()
+    gt, pr = save(m, tmp_path / "gt.ply"), save(mirrored, tmp_path / "mirror.ply")
+    _, raw, _ = cli_json(pr, gt, "--samples", "20000", "--fscore-thresholds", "0.02", capsys=capsys)
+    _, fixed, _ = cli_json(pr, gt, "--samples", "20000", "--fscore-thresholds", "0.02", "--pred-frame",
+                           "mirror-x", capsys=capsys)
+    assert raw["metrics"]["fscore"]["0.02"] < 80
+    assert fixed["metrics"]["fscore"]["0.02"] > 95
+
+
+@pytest.mark.parametrize("yaw,scale", [(37.0, 0.3), (180.0, 3.0), (271.0, 1.7)])
+def test_one2345_alignment_recovers_yaw_and_scale(yaw, scale, tmp_path, capsys):
+    m = asym_mesh()
+    pred = m.copy()
+    rot = trimesh.transformations.rotation_matrix(np.radians(yaw), [0, 1, 0])
+    pred.apply_transform(rot)
+    pred.apply_scale(scale)
+    pred.apply_translation((0.3, -0.2, 0.5))
+    gt, pr = save(m, tmp_path / "gt.ply"), save(pred, tmp_path / "pred.ply")
+    code, res, err = cli_json(pr, gt, "--protocol", "one2345_approx", capsys=capsys)
+    assert code == 0, err
+    assert res["metrics"]["fscore"]["0.05"] >= 99
+    assert res["alignment"] is not None and 0 <= res["alignment"]["inlier_ratio"] <= 1
+    assert res["timings"]["align_s"] > 0
