@@ -10,6 +10,7 @@ Methods, protocols and columns come out in a fixed order, so tables are reproduc
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 from collections import Counter
@@ -154,6 +155,12 @@ class Table:
         return {m for m, v in vals.items() if v == target}
 
 
+@functools.lru_cache(maxsize=4096)
+def _summary(values: tuple[float, ...], resamples: int, seed: int) -> Summary:
+    """Cached: the main and per-protocol tables share columns."""
+    return summarize(values, resamples=resamples, seed=seed)
+
+
 def _value(rec: Record, metric: str) -> tuple[bool, float | None]:
     """(asked, value): asked False when the record does not carry the metric at all."""
     if metric in rec.metrics:
@@ -240,7 +247,7 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
             stats.append(cs)
             for m in methods_all:
                 vals = values.get(m)
-                cells[(m, j)] = summarize(vals, resamples=resamples, seed=seed) if vals else None
+                cells[(m, j)] = _summary(tuple(vals), resamples, seed) if vals else None
     times = {}
     for m in methods_all:
         ts = [t for r in run.records if r.method == m and r.protocol in protos and r.status == "ok"
@@ -267,12 +274,14 @@ def _with_notes(t: Table) -> Table:
         for (n, left), js in groups.items():
             cols = "" if len(groups) == 1 else " [" + ", ".join(t.columns[j].label for j in js) + "]"
             text = f"{head}{cols}: n = {n} of {len(info.items)} items"
-            text += f"; {len(left)} left out: {t.stats[js[0]].reason_summary()}" if left else "; none left out"
+            s0 = t.stats[js[0]]
+            if s0.all_null_reason:
+                text += f"; null for every item ({s0.all_null_reason})"
+            elif left:
+                text += f"; {len(left)} left out: {s0.reason_summary()}"
+            else:
+                text += "; none left out"
             notes.append(text + ".")
-        for j in idx:
-            s = t.stats[j]
-            if s.all_null_reason:
-                notes.append(f"{info.name} {t.columns[j].label}: null for every item ({s.all_null_reason}).")
         if any(t.columns[j].metric.split("@", 1)[0] in CAPPED_METRICS for j in idx):
             capped = sum(t.stats[j].capped for j in idx if t.columns[j].metric.split("@", 1)[0] in CAPPED_METRICS)
             notes.append(f"{info.name}: PSNR of identical images (inf) is capped at {PSNR_CAP_DB:g} dB "
@@ -297,7 +306,7 @@ def _decimals(values: Iterable[float]) -> int:
     finite = [abs(v) for v in values if math.isfinite(v) and v != 0]
     if not finite:
         return 2
-    return int(min(6, max(0, 2 - math.floor(math.log10(max(finite))))))
+    return int(min(6, max(1, 2 - math.floor(math.log10(max(finite))))))
 
 
 def _fmt(v: float, d: int) -> str:
@@ -364,12 +373,13 @@ def _md_escape(s: str) -> str:
 
 
 def caption(t: Table) -> str:
+    """``"Protocol onet; n = 88; up to 12 item(s) left out per column, see notes"``."""
     names = ", ".join(p.name + (" (approximate)" if p.approximate else "") for p in t.protocols)
-    ns = sorted({s.n for s in t.stats})
-    n = "n = " + ("/".join(map(str, ns)) if ns else "0")
-    left = sum(s.missing for s in t.stats)
-    return f"Table {t.title} — protocol{'s' if t.multi_protocol else ''} {names}; {n}" + \
-        (f"; items left out in {sum(1 for s in t.stats if s.missing)} column(s), see notes" if left else "")
+    ns = sorted({s.n for s in t.stats if not s.all_null_reason})
+    head = f"Main table — protocols {names}" if t.multi_protocol else f"Protocol {names}"
+    text = f"{head}; n = {'/'.join(map(str, ns)) if ns else 0}"
+    worst = max((s.missing for s in t.stats if not s.all_null_reason), default=0)
+    return text + (f"; up to {worst} item(s) left out per column, see notes" if worst else "")
 
 
 def to_markdown(t: Table) -> str:

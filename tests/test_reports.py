@@ -212,3 +212,17 @@ def test_empty_run_dir_is_input_error(tmp_path, capsys):
 
     assert main(["table", str(tmp_path / "empty")]) == 2
     assert str(tmp_path / "empty") in capsys.readouterr().err
+
+
+def test_missing_record_counts_and_all_corrupt(tmp_path):
+    run = tmp_path / "r"
+    for m, item, v in (("a", "x", 1.0), ("b", "x", 3.0), ("a", "y", 5.0)):
+        _put(run, _record(m, item, "p", metrics={"chamfer_l2": v}))
+    t = build_table(load_run(run))
+    assert t.stats[0].complete == ("x",) and dict(t.stats[0].left_out) == {"y": ("b no record",)}
+    assert t.cells[("a", 0)].mean == 1.0 and t.cells[("b", 0)].mean == 3.0  # y (a only) is left out
+    bad = tmp_path / "bad" / "records" / "a" / "p" / "x"
+    bad.mkdir(parents=True)
+    (bad / "record.json").write_text("[]")
+    with pytest.raises(InputError, match="1 record file"):
+        load_run(tmp_path / "bad")
