@@ -122,7 +122,7 @@ def flatten_metrics(metrics: Mapping[str, object]) -> dict[str, float | None]:
     return flat
 
 
-def _name(obj: object, key: str, path: Path) -> str:
+def _name(obj: object, key: str) -> str:
     if isinstance(obj, Mapping):
         obj = obj.get(key)
     if not isinstance(obj, str) or not obj:
@@ -154,11 +154,11 @@ def parse_record(data: object, path: Path) -> Record:
     status = data.get("status")
     if status not in STATUSES:
         raise ValueError(f"status {status!r} is not one of {', '.join(STATUSES)}")
-    method = _name(data.get("method"), "id", path)
+    method = _name(data.get("method"), "id")
     item_obj = data.get("item")
-    item = _name(item_obj, "id", path)
+    item = _name(item_obj, "id")
     proto = data.get("protocol")
-    protocol = _name(proto, "name", path)
+    protocol = _name(proto, "name")
     metrics = data.get("metrics") or {}
     skipped = data.get("skipped") or {}
     timings = data.get("timings") or {}

@@ -14,7 +14,7 @@ import functools
 import io
 import math
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Iterable, Mapping, Sequence
 
 from svrbench.datasets.errors import InputError
