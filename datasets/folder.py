@@ -1,0 +1,108 @@
+"""Any folder of meshes as a dataset.
+
+Layout (all optional except the meshes): ``<id>.<obj|ply|glb|gltf|off|stl>``, a reference image
+``<id>.png`` (or .jpg), a mask ``<id>_mask.png``, and ``<id>.json`` holding a camera in the
+``Camera.from_dict`` format (canonical frame), either at the top level or under ``"camera"``, and
+optionally ``"category"``. Meshes are in the declared ``frame`` (default ``"y-up"``).
+
+An item without an image gets its reference view rendered from the GT mesh (albedo rasteriser)
+at its JSON camera, else at a seeded default camera (:func:`~svrbench.datasets.views.seeded_camera`);
+the item's ``meta["view_source"]`` and the view's ``source`` then say ``"rendered-from-gt"``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from svrbench.bench.camera import Camera
+
+from .errors import InputError
+from .item import Item, View
+from .meshio import MESH_SUFFIXES
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+_CAMERA_KEYS = ("elevation", "polar", "c2w_opencv", "c2w_opengl")
+
+
+def read_sidecar(path: Path) -> tuple[Camera | None, str | None]:
+    """(camera or None, category or None) from an ``<id>.json`` sidecar."""
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise InputError(path, f"cannot be read as JSON ({type(e).__name__}: {e})") from None
+    if not isinstance(d, dict):
+        raise InputError(path, "must be a JSON object")
+    cd = d.get("camera", d)
+    cam = Camera.from_dict(cd, where=str(path)) if isinstance(cd, dict) and any(k in cd for k in _CAMERA_KEYS) else None
+    cat = d.get("category")
+    return cam, (str(cat) if cat is not None else None)
+
+
+class FolderDataset:
+    """``load_dataset("folder", root=..., frame="y-up", seed=0, category="unknown")``."""
+
+    name = "folder"
+    version = "1"
+
+    def __init__(self, root: str | Path, frame: str = "y-up", seed: int = 0, category: str = "unknown"):
+        from .frames import frame_matrix
+
+        self.root = Path(root)
+        frame_matrix(frame)  # validate the spec now
+        self.frame = frame
+        self.seed = int(seed)
+        self.category = category
+        if not self.root.is_dir():
+            raise InputError(self.root, "dataset folder not found")
+        meshes = sorted(p for p in self.root.iterdir() if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
+        if not meshes:
+            raise InputError(self.root, f"no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder")
+        seen: dict[str, Path] = {}
+        for p in meshes:
+            if p.stem in seen:
+                raise InputError(p, f"two meshes share the id {p.stem!r} ({seen[p.stem].name} and {p.name})")
+            seen[p.stem] = p
+        self._meshes = seen
+        self._items: list[Item] | None = None
+
+    def _find(self, stem: str) -> Path | None:
+        for s in IMAGE_SUFFIXES:
+            p = self.root / f"{stem}{s}"
+            if p.exists():
+                return p
+        return None
+
+    def _item(self, oid: str, mesh: Path) -> Item:
+        from .views import mesh_vertices, seeded_camera
+
+        side = self.root / f"{oid}.json"
+        cam, cat = read_sidecar(side) if side.exists() else (None, None)
+        image, mask = self._find(oid), self._find(f"{oid}_mask")
+        meta: dict[str, object] = {"dataset": "folder", "camera_source": "json" if cam else None}
+        if image is None:
+            if cam is None:
+                cam = seeded_camera(mesh_vertices(mesh, self.frame), oid, self.seed)
+                meta["camera_source"] = "seeded-default"
+            meta["view_source"] = "rendered-from-gt"
+            mask = None
+        else:
+            meta["view_source"] = "dataset"
+        textured = mesh.suffix.lower() in (".glb", ".gltf", ".obj")  # may carry a texture; the renderer decides
+        return Item(oid, cat or self.category, str(mesh), self.frame, cam, None if image is None else str(image),
+                    None if mask is None else str(mask), textured, meta)
+
+    def items(self) -> list[Item]:
+        if self._items is None:
+            self._items = [self._item(oid, p) for oid, p in self._meshes.items()]
+        return list(self._items)
+
+    def reference_view(self, item: Item) -> View:
+        from .views import read_view, render_reference_view
+
+        if item.image_path:
+            return read_view(item.image_path, item.mask_path, item.camera, source="dataset")
+        return render_reference_view(item)
+
+
+__all__ = ["FolderDataset", "read_sidecar", "IMAGE_SUFFIXES"]

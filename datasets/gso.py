@@ -1,0 +1,98 @@
+"""Google Scanned Objects (GSO) folders.
+
+Two layouts per object folder ``<root>/<obj>/``:
+
+- official: ``meshes/model.obj`` + ``materials/textures/texture.png``;
+- flat (MuJoCo conversions, ``../shared/data/gso``): ``model.obj`` or ``model_0.obj`` + ``texture.png``.
+
+Frame: ``"z-up"`` (GSO is +Z up, metres, resting on z = 0), declared here and converted by the
+frame module. GSO ships no reference images: each item's reference view is rendered from the GT
+(albedo rasteriser, ``source="rendered-from-gt"``) at a seeded camera (elevation in [5°, 40°],
+azimuth in [0°, 360°), fov 49.1°, 256², fitted radius). Categories come from the ``categories``
+option, else from a ``manifest.json`` (entries with ``id`` and ``category``) in ``root`` or its
+parent, else ``"unknown"``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .errors import InputError
+from .item import Item, View
+
+GSO_FRAME = "z-up"
+
+
+def find_gso_mesh(folder: Path) -> tuple[Path, Path | None, str] | None:
+    """(mesh, texture or None, layout) for one object folder, or None when it holds no GSO mesh."""
+    official = folder / "meshes" / "model.obj"
+    if official.exists():
+        tex = folder / "materials" / "textures" / "texture.png"
+        return official, tex if tex.exists() else None, "official"
+    for name in ("model.obj", "model_0.obj"):
+        if (folder / name).exists():
+            tex = folder / "texture.png"
+            return folder / name, tex if tex.exists() else None, "flat"
+    return None
+
+
+def _manifest_categories(root: Path) -> dict[str, str]:
+    for p in (root / "manifest.json", root.parent / "manifest.json"):
+        if p.exists():
+            try:
+                d = json.loads(p.read_text())
+            except (OSError, ValueError):
+                return {}
+            entries = d if isinstance(d, list) else d.get("objects", []) if isinstance(d, dict) else []
+            return {str(e["id"]): str(e["category"]) for e in entries
+                    if isinstance(e, dict) and "id" in e and "category" in e and e.get("collection", "gso") == "gso"}
+    return {}
+
+
+class GSODataset:
+    """``load_dataset("gso", root=..., seed=0, categories=None)``."""
+
+    name = "gso"
+    version = "1"
+    frame = GSO_FRAME
+
+    def __init__(self, root: str | Path, seed: int = 0, categories: dict[str, str] | None = None):
+        self.root = Path(root)
+        self.seed = int(seed)
+        if not self.root.is_dir():
+            raise InputError(self.root, "GSO folder not found")
+        self._found = []
+        self.skipped: list[str] = []
+        for d in sorted(p for p in self.root.iterdir() if p.is_dir()):
+            hit = find_gso_mesh(d)
+            if hit is None:
+                self.skipped.append(d.name)
+            else:
+                self._found.append((d.name, *hit))
+        if not self._found:
+            raise InputError(self.root, "no GSO objects (<obj>/meshes/model.obj or <obj>/model.obj / model_0.obj)")
+        self.categories = dict(categories) if categories is not None else _manifest_categories(self.root)
+        self._items: list[Item] | None = None
+
+    def items(self) -> list[Item]:
+        from .views import mesh_vertices, seeded_camera
+
+        if self._items is None:
+            out = []
+            for oid, mesh, tex, layout in self._found:
+                cam = seeded_camera(mesh_vertices(mesh, GSO_FRAME), oid, self.seed)
+                meta = {"dataset": "gso", "layout": layout, "texture": None if tex is None else str(tex),
+                        "camera_source": "seeded-default", "view_source": "rendered-from-gt"}
+                out.append(Item(oid, self.categories.get(oid, "unknown"), str(mesh), GSO_FRAME, cam,
+                                textured=tex is not None, meta=meta))
+            self._items = out
+        return list(self._items)
+
+    def reference_view(self, item: Item) -> View:
+        from .views import render_reference_view
+
+        return render_reference_view(item)
+
+
+__all__ = ["GSODataset", "GSO_FRAME", "find_gso_mesh"]

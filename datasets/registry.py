@@ -1,0 +1,62 @@
+"""Dataset protocol and the lazy registry behind ``load_dataset(name, **options)``."""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import inspect
+from typing import Protocol, runtime_checkable
+
+from .errors import InputError
+from .item import Item, View
+
+
+@runtime_checkable
+class Dataset(Protocol):
+    """A set of items; ``frame`` is the declared frame of its GT meshes."""
+
+    name: str
+    version: str
+    frame: str
+
+    def items(self) -> list[Item]: ...
+
+    def reference_view(self, item: Item) -> View: ...
+
+
+DATASETS: dict[str, str] = {  # name -> "module:Class", imported on first use
+    "synthetic": "svrbench.datasets.synthetic:SyntheticDataset",
+    "folder": "svrbench.datasets.folder:FolderDataset",
+    "gso": "svrbench.datasets.gso:GSODataset",
+}
+
+
+def dataset_class(name: str):
+    """The class registered as ``name``; unknown names raise InputError with a did-you-mean."""
+    spec = DATASETS.get(name)
+    if spec is None:
+        close = difflib.get_close_matches(str(name), list(DATASETS), n=1, cutoff=0.5)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise InputError("dataset", f"unknown dataset {name!r}{hint} known: {', '.join(sorted(DATASETS))}")
+    module, cls = spec.split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def load_dataset(name: str, **options) -> Dataset:
+    """Construct dataset ``name`` with ``options`` (e.g. ``root=``, ``seed=``, ``frame=``)."""
+    cls = dataset_class(name)
+    params = inspect.signature(cls.__init__).parameters
+    for k in options:
+        if k not in params or k == "self":
+            known = [p for p in params if p != "self"]
+            close = difflib.get_close_matches(k, known, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise InputError(f"dataset {name}", f"unknown option {k!r}{hint} options: {', '.join(known)}")
+    missing = [p.name for p in params.values() if p.name != "self" and p.default is inspect.Parameter.empty
+               and p.name not in options]
+    if missing:
+        raise InputError(f"dataset {name}", f"missing option(s): {', '.join(missing)}")
+    return cls(**options)
+
+
+__all__ = ["Dataset", "DATASETS", "dataset_class", "load_dataset"]
