@@ -18,7 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "check-method": ("svrbench.methods.conformance", "run the conformance check on a method"),
     "reconstruct": ("svrbench.methods.cli_reconstruct", "run one method on one input"),
     "run": ("svrbench.bench.runner_cli", "run a benchmark config (methods x items x protocols)"),
-    "table": ("svrbench.reports.tables_cli", "write CSV / Markdown / LaTeX tables for a run"),
+    "table": ("svrbench.reports.tables_cli", "write CSV / Markdown / LaTeX tables and an HTML report for a run"),
     "render": ("svrbench.bench.render.cli", "render a mesh with a camera rig (mitsuba)"),
     "compare-images": ("svrbench.metrics.compare_cli", "image metrics between two images"),
 }

@@ -77,12 +77,14 @@ class Runner:
         self._register_methods()
 
     def _register_methods(self) -> None:
-        from svrbench.methods.registry import get_method, register_external
+        """A registry of this run's own (built-ins, entry points, the config's external commands)."""
+        from svrbench.methods.registry import Registry
 
+        self.registry = Registry()
         for m in self.cfg.methods:
             if m.external is not None:
-                register_external(m.id, dict(m.external), replace=True)
-            get_method(m.id, **m.options)  # fails early, with a did-you-mean, on unknown ids
+                self.registry.register_external(m.id, dict(m.external))
+            self.registry.get(m.id, **m.options)  # fails early, with a did-you-mean, on unknown ids
 
     # ---- planning ------------------------------------------------------------------------------
     def _input_hash(self, item) -> str:
@@ -173,14 +175,13 @@ class Runner:
 
     def _reconstruct(self, task: Task):
         from svrbench.methods.base import MethodContext
-        from svrbench.methods.registry import get_method
 
         work = self.out / "work" / task.method.label / task.item.id
         rkey = digest([task.method.fingerprint(), self.cfg.seed, task.input_hash])
         cached = read_json(work / "reconstruction.json")
         if cached and cached.get("key") == rkey and Path(cached["mesh_path"]).exists():
             return cached, cached.get("method_version"), cached["timings"].get("total_s", 0.0)
-        method = get_method(task.method.id, **task.method.options)
+        method = self.registry.get(task.method.id, **task.method.options)
         info = method.info()
         item = task.item
         t = time.perf_counter()
