@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import inspect
 import re
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -127,9 +128,12 @@ class Registry:
             return ExternalMethod(**{**e.spec, **options, "id": e.id})
         factory = _import_target(e)
         try:
-            method = factory(**options)
-        except TypeError as err:  # unknown / missing option
+            inspect.signature(factory).bind(**options)
+        except TypeError as err:  # unknown / missing option (a factory's own TypeErrors propagate)
             raise InputError(f"method {id!r}", f"bad options {sorted(options)}: {err}") from None
+        except ValueError:  # no signature (some builtins): let the call decide
+            pass
+        method = factory(**options)
         if not (callable(getattr(method, "info", None)) and callable(getattr(method, "reconstruct", None))):
             raise InputError(f"method {id!r}", f"{e.target} did not return a method (needs info() and reconstruct())")
         return method
