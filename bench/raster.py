@@ -135,6 +135,7 @@ class RasterScene:
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         self.face_normals = (n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)).astype(np.float64)
         self._tri = tri.astype(np.float32)
+        self._centroids = tri.mean(1)
         self._scenes: dict[tuple[str, int, int], tuple[object, object]] = {}
 
     @property
@@ -274,25 +275,18 @@ class RasterScene:
                 res["rgb"] = rgb
             if "normal" in outputs or "face_id" in outputs:
                 idc, depth = self._pass("id", camera, F.FLAT)
-                idc = idc.astype(np.int64)
+                idc = idc.astype(np.int32)
                 fid = (idc[..., 0] | (idc[..., 1] << 8) | (idc[..., 2] << 16)) - 1
                 fid[(fid >= self.n_faces) | (depth <= 0)] = -1
                 if "face_id" in outputs:
                     res["face_id"] = fid
                 if "normal" in outputs:
-                    n = np.zeros(fid.shape + (3,), np.float64)
-                    hit = fid >= 0
-                    n[hit] = self.face_normals[fid[hit]]
-                    ys, xs = np.nonzero(hit)
-                    # orient toward the camera: flip where the normal faces away from the eye
-                    c2w = camera.c2w_opencv()
-                    dirs = np.stack([(xs + 0.5 - camera.width / 2) / camera.focal_px,
-                                     (ys + 0.5 - camera.height / 2) / camera.focal_px, np.ones(len(xs))], 1) @ c2w[:3, :3].T
-                    back = np.einsum("ij,ij->i", n[hit], dirs) > 0
-                    nh = n[hit]
-                    nh[back] *= -1
-                    n[hit] = nh
-                    res["normal"] = n.astype(np.float32)
+                    # dot(n, eye - p) is constant over a face's plane: one sign per face orients
+                    # every visible pixel's normal toward the camera exactly
+                    nf = self.face_normals
+                    side = np.einsum("ij,ij->i", nf, camera.position - self._centroids)
+                    oriented = np.concatenate([np.zeros((1, 3)), np.where(side[:, None] < 0, -nf, nf)])
+                    res["normal"] = oriented.astype(np.float32)[fid + 1]
             if depth is None:
                 depth = self._pass("color", camera, F.DEPTH_ONLY)
         mask = depth > 0
