@@ -1,0 +1,205 @@
+"""Alignment (svrbench.bench.align): recovers known similarities, symmetric/mirror/degenerate cases, settings."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+from svrbench.bench._align_icp import decompose, similarity, yaw_matrix
+from svrbench.bench.align import AlignSettings, Alignment, align, apply, log_scales, naive_grid_align
+from svrbench.datasets import InputError, load_mesh
+
+N = 4000
+FAST = AlignSettings(final_points=N, medium_points=3000)
+
+
+def normalise(p):
+    lo, hi = p.min(0), p.max(0)
+    return (p - (lo + hi) / 2) / (hi - lo).max()
+
+
+def fscore(a, b, t=0.05):
+    pa = np.mean(cKDTree(b).query(a)[0] <= t)
+    pb = np.mean(cKDTree(a).query(b)[0] <= t)
+    return 0.0 if pa + pb == 0 else 100 * 2 * pa * pb / (pa + pb)
+
+
+def lumpy():
+    """Box with three unequal blobs at different azimuths and heights: no symmetry, chiral."""
+    return trimesh.util.concatenate([
+        trimesh.creation.box([0.6, 0.4, 0.3]),
+        trimesh.creation.icosphere(radius=0.2).apply_translation([0.45, 0.1, 0.0]),
+        trimesh.creation.icosphere(radius=0.13).apply_translation([-0.2, 0.3, 0.25]),
+        trimesh.creation.cylinder(radius=0.08, height=0.5).apply_translation([-0.1, -0.2, -0.3])])
+
+
+def tower():
+    """Stacked offset boxes with a cone: elongated in Y, asymmetric about it."""
+    return trimesh.util.concatenate([
+        trimesh.creation.box([0.5, 0.2, 0.3]),
+        trimesh.creation.box([0.2, 0.6, 0.2]).apply_translation([0.15, 0.4, 0.05]),
+        trimesh.creation.cone(radius=0.12, height=0.3).apply_translation([-0.2, 0.1, 0.1])])
+
+
+def sample(mesh, seed, n=N):
+    return trimesh.sample.sample_surface(mesh, n, seed=seed)[0]
+
+
+def make_case(mesh, yaw, scale, mirror=False):
+    """GT and a prediction = GT (other samples) rotated by ``yaw`` about +Y, scaled, both normalised.
+
+    Returns (pred, gt, expected alignment scale, expected alignment yaw in degrees, as Alignment.yaw_deg).
+    """
+    g_raw, p_raw = sample(mesh, 1), sample(mesh, 2)
+    if mirror:
+        p_raw = p_raw * [-1.0, 1.0, 1.0]
+    p_raw = scale * p_raw @ yaw_matrix(yaw).T + [0.3, -0.2, 0.1]
+    lg, lp = np.ptp(g_raw, 0).max(), np.ptp(p_raw, 0).max()
+    # inverse of Ry(yaw) is Ry(-yaw); inverse of Ry(yaw) Mx is Mx Ry(-yaw) = Ry(yaw) Mx
+    return normalise(p_raw), normalise(g_raw), lp / (scale * lg), (yaw if mirror else -yaw) % 360.0
+
+
+def yaw_err(a, b):
+    d = abs(a - b) % 360.0
+    return min(d, 360.0 - d)
+
+
+def test_yaw_matrix_convention():
+    assert np.allclose(yaw_matrix(90) @ [0, 0, 1], [1, 0, 0])
+    assert np.allclose(yaw_matrix(90) @ [0, 1, 0], [0, 1, 0])
+    m = similarity(2.0, 30.0, True, np.zeros(3), np.array([1.0, 2, 3]))
+    s, r, t, mir, yaw = decompose(m)
+    assert s == pytest.approx(2.0) and mir and yaw == pytest.approx(30.0) and np.allclose(t, [1, 2, 3])
+    assert np.linalg.det(r) == pytest.approx(-1.0)
+
+
+@pytest.mark.parametrize("shape,yaw,scale", [
+    (lumpy, 0.0, 1.0), (lumpy, 37.0, 2.0), (lumpy, 180.0, 0.3), (lumpy, 359.0, 3.0),
+    (tower, 90.0, 0.5), (tower, 180.0, 1.7), (tower, 251.0, 2.9)])
+def test_recovers_yaw_and_scale(shape, yaw, scale):
+    pred, gt, s_expect, yaw_expect = make_case(shape(), yaw, scale)
+    a = align(pred, gt, FAST)
+    assert fscore(apply(a, pred), gt) >= 99.0
+    assert a.scale == pytest.approx(s_expect, rel=0.02)
+    assert yaw_err(a.yaw_deg, yaw_expect) < 2.0
+    assert not a.mirror and a.inlier_ratio >= 0.99
+    assert a.candidates == 8 * 36 and a.icp_runs == FAST.top_k + 1
+
+
+@pytest.mark.parametrize("name,frame,yaw,scale", [
+    ("classic/stanford_bunny/bunny.obj", "y-up", 123.0, 2.5),
+    ("gso/Threshold_Porcelain_Teapot_White/model_0.obj", "z-up", 200.0, 0.4)])
+def test_recovers_real_mesh(shared_data, name, frame, yaw, scale):
+    m = load_mesh(shared_data / name, frame=frame)
+    pred, gt, s_expect, yaw_expect = make_case(trimesh.Trimesh(m.vertices, m.faces, process=False), yaw, scale)
+    a = align(pred, gt, FAST)
+    assert fscore(apply(a, pred), gt) >= 99.0
+    assert a.scale == pytest.approx(s_expect, rel=0.02)
+    assert yaw_err(a.yaw_deg, yaw_expect) < 3.0
+
+
+@pytest.mark.parametrize("mesh", [trimesh.creation.cylinder(radius=0.3, height=0.8, sections=64),
+                                  trimesh.creation.icosphere(subdivisions=3, radius=0.5)], ids=["cylinder", "sphere"])
+def test_symmetric_object_converges_deterministically(mesh):
+    pred, gt, s_expect, _ = make_case(mesh, 77.0, 1.9)
+    a, b = align(pred, gt, FAST), align(pred, gt, FAST)
+    assert np.array_equal(a.matrix, b.matrix) and a.yaw_deg == b.yaw_deg
+    assert np.all(np.isfinite(a.matrix))
+    assert a.inlier_ratio >= 0.99 and fscore(apply(a, pred), gt) >= 99.0
+    assert a.scale == pytest.approx(s_expect, rel=0.02)
+
+
+def test_mirrored_prediction():
+    pred, gt, _, yaw_expect = make_case(lumpy(), 140.0, 1.3, mirror=True)
+    found = align(pred, gt, AlignSettings(final_points=N, medium_points=3000, mirror=True))
+    assert found.mirror and np.linalg.det(found.rotation) == pytest.approx(-1.0)
+    assert yaw_err(found.yaw_deg, yaw_expect) < 2.0
+    assert fscore(apply(found, pred), gt) >= 99.0
+    assert found.candidates == 2 * 8 * 36
+    # Documented outcome with mirror=False: the best proper similarity, clearly worse than the mirror.
+    proper = align(pred, gt, FAST)
+    assert not proper.mirror and np.linalg.det(proper.rotation) == pytest.approx(1.0)
+    assert fscore(apply(proper, pred), gt) < 95.0
+
+
+def test_collinear_and_coplanar_sets_give_finite_transforms():
+    rng = np.random.default_rng(0)
+    t = rng.uniform(-0.5, 0.5, (500, 1))
+    line = t * [1.0, 0.2, 0.3]
+    plane = np.c_[rng.uniform(-0.5, 0.5, 500), np.zeros(500), rng.uniform(-0.3, 0.3, 500)]
+    wall = plane[:, [0, 2, 1]]
+    for pred, gt in ((line, line[::-1] * 0.9), (plane, plane @ yaw_matrix(30).T), (wall, wall), (line, plane),
+                     (line[:3], plane[:4])):
+        a = align(pred, gt, FAST)
+        assert np.all(np.isfinite(a.matrix)) and a.scale > 0
+        assert 0.0 <= a.inlier_ratio <= 1.0
+    a = align(plane, plane @ yaw_matrix(30).T, FAST)
+    assert a.inlier_ratio >= 0.99
+
+
+def test_bad_points_raise_input_error():
+    ok = np.random.default_rng(0).normal(size=(50, 3))
+    with pytest.raises(InputError, match="pred points: needs at least 3"):
+        align(ok[:2], ok)
+    with pytest.raises(InputError, match="gt points: contains NaN"):
+        align(ok, np.vstack([ok, [np.nan, 0, 0]]))
+    with pytest.raises(InputError, match=r"gt points: must be an \(N, 3\)"):
+        align(ok, ok[:, :2])
+    with pytest.raises(InputError, match="all points coincide"):
+        align(np.ones((10, 3)), ok)
+
+
+def test_naive_grid_and_dispatch():
+    pred, gt, s_expect, yaw_expect = make_case(tower(), 90.0, 1.0)
+    st = AlignSettings(final_points=1500, icp_max_iter=30)
+    a = naive_grid_align(pred, gt, scales=(0.9, 1.1), yaw_step_deg=90.0, settings=st)
+    assert a.candidates == 8 and a.icp_runs == 8
+    assert yaw_err(a.yaw_deg, yaw_expect) < 3.0 and fscore(apply(a, pred), gt) >= 99.0
+    b = align(pred, gt, AlignSettings(scales=(0.9, 1.1), yaw_step_deg=90.0, final_points=1500, icp_max_iter=30,
+                                      naive_grid=True))
+    assert b.icp_runs == 8 and np.array_equal(a.matrix, b.matrix)
+
+
+def test_alignment_dict_and_apply_consistent():
+    pred, gt, _, _ = make_case(lumpy(), 45.0, 1.2)
+    a = align(pred, gt, FAST)
+    assert isinstance(a, Alignment)
+    d = json.loads(json.dumps(a.to_dict()))
+    assert set(d) == {"scale", "yaw_deg", "mirror", "translation", "inlier_ratio", "matrix", "icp_runs", "candidates"}
+    m = np.array(d["matrix"])
+    assert np.allclose(m[:3, :3], a.scale * a.rotation) and np.allclose(m[:3, 3], a.translation)
+    assert np.allclose(m[3], [0, 0, 0, 1])
+    assert np.allclose(apply(a, pred[:5]), pred[:5] @ m[:3, :3].T + m[:3, 3])
+    assert np.allclose(a.rotation @ a.rotation.T, np.eye(3), atol=1e-9)
+
+
+def test_settings_from_mapping():
+    s = AlignSettings.from_mapping({"scales": {"min": 0.5, "max": 2.0, "count": 3}, "yaw_step_deg": 7,
+                                    "mirror": True, "criterion": "inliers", "top_k": 3})
+    assert s.scales == pytest.approx((0.5, 1.0, 2.0)) and s.mirror and s.top_k == 3
+    assert len(s.yaws) == 52 and s.yaws[-1] == pytest.approx(357.0)
+    assert len(AlignSettings().yaws) == 36 and len(AlignSettings().scales) == 8
+    assert log_scales(1, 8, 4) == pytest.approx((1, 2, 4, 8))
+    assert AlignSettings.from_mapping({"scales": [1, 1.5]}).scales == (1.0, 1.5)
+
+
+@pytest.mark.parametrize("d,where,msg", [
+    ({"scale": [1.0]}, "prot.alignment", "unknown key 'scale'"),
+    ({"top_k": "3"}, "prot.alignment.top_k", "must be an integer"),
+    ({"top_k": 0}, "prot.alignment.top_k", "at least 1"),
+    ({"mirror": 1}, "prot.alignment.mirror", "true or false"),
+    ({"scales": []}, "prot.alignment.scales", "non-empty"),
+    ({"scales": [1.0, -2.0]}, "prot.alignment.scales", "positive"),
+    ({"scales": {"min": 2, "max": 1, "count": 3}}, "prot.alignment.scales", "min <= max"),
+    ({"inlier_threshold": -0.1}, "prot.alignment.inlier_threshold", "positive"),
+    ({"icp_threshold": "x"}, "prot.alignment.icp_threshold", "must be a number"),
+    ({"criterion": "best"}, "prot.alignment.criterion", "one of inliers, fscore"),
+])
+def test_settings_errors_name_the_key(d, where, msg):
+    with pytest.raises(InputError) as e:
+        AlignSettings.from_mapping(d, "prot.alignment")
+    assert e.value.where == where and msg in e.value.problem
