@@ -7,7 +7,9 @@ tensors, so one loader serves every ViT. What the tensors cannot tell is fixed p
 and the attention head width (64, except bigG's 104).
 
 Preprocessing follows CLIP's: resize the shorter side to the model's input size (bicubic with
-antialias, on float pixels, clamped to [0,1]), centre crop, normalise with CLIP mean/std.
+antialias, on float pixels, clamped to [0,1]), centre crop, normalise with CLIP mean/std. CLIP's
+own pipeline resizes 8-bit images with PIL, which rounds and clips between its two passes; on a
+256² -> 224² resize the two differ by 0.3/255 on average (at most 8/255, at hard edges).
 
 Checkpoint: ``<weights_dir>/clip/<model>/open_clip_pytorch_model.bin`` (or
 ``open_clip_model.safetensors`` when safetensors is installed). OpenAI's original TorchScript
@@ -91,7 +93,7 @@ def _load_cached(spec: ClipModelSpec, key: tuple):
     net = _nets.build_vit(sizes, sizes.width // spec.head_width, spec.act)
     tensors = {k[len("visual."):]: v.float() for k, v in sd.items()}
     try:
-        net.load_state_dict(tensors, strict=True)
+        net.load_state_dict(tensors, strict=True, assign=True)
     except RuntimeError as exc:
         raise InputError(path, "does not fit the CLIP ViT layout: "
                          + " ".join(str(exc).split())[:400]) from None
@@ -167,7 +169,7 @@ def clip_similarity(a, b, model: str | ClipModelSpec = "ViT-B-16",
 
 def clip_scores(reference, views, model: str | ClipModelSpec = "ViT-B-16",
                 weights_dir: str | os.PathLike | None = None, batch_size: int = 32) -> dict:
-    """CLIP cosine of every view against ``reference``: ``{"mean", "min", "per_view", "reason"}``.
+    """CLIP cosine of every view against ``reference``: ``{mean, min, per_view, reason, detail}``.
 
     The RealFusion / Magic123 "CLIP similarity" is ``mean``; MeTTA Table 3 also reports ``min``.
     Which views to pass (all rendered views, or novel views only) is the caller's protocol.
@@ -183,4 +185,4 @@ def clip_scores(reference, views, model: str | ClipModelSpec = "ViT-B-16",
         return {"mean": None, "min": None, "per_view": None, "reason": r, "detail": r.detail}
     per_view = [float(v) for v in e[1:] @ e[0]]
     return {"mean": float(np.mean(per_view)), "min": float(np.min(per_view)),
-            "per_view": per_view, "reason": None}
+            "per_view": per_view, "reason": None, "detail": None}

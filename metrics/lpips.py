@@ -117,7 +117,7 @@ def _load_cached(net: str, trunk_key: tuple, head_key: tuple):
         trunk, taps = _nets.vgg16_features(widths), _nets.VGG16_TAPS
     feats = {k[len("features."):]: v.float() for k, v in sd.items()}
     try:
-        trunk.load_state_dict(feats, strict=True)
+        trunk.load_state_dict(feats, strict=True, assign=True)
     except RuntimeError as exc:
         raise InputError(trunk_path, f"does not fit torchvision {net} features: "
                          f"{str(exc).splitlines()[-1].strip()[:300]}") from None

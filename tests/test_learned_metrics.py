@@ -350,7 +350,7 @@ def test_clip_similarity_and_scores(wdir, clip_sd):
     assert -1.0 <= s_ab < 0.999
     views = [a, b, np.flipud(b).copy(), np.full((64, 64, 3), 0.3, np.float32)]
     res = clip_scores(a, views, "ViT-B-16", wdir, batch_size=3)
-    assert res["reason"] is None and len(res["per_view"]) == 4
+    assert res["reason"] is None and res["detail"] is None and len(res["per_view"]) == 4
     assert res["per_view"][0] == pytest.approx(1.0, abs=1e-6)
     assert res["per_view"][1] == pytest.approx(s_ab, abs=1e-6)
     assert res["mean"] == pytest.approx(np.mean(res["per_view"]))
