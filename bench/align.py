@@ -163,7 +163,7 @@ def _validate(s: AlignSettings, where: str) -> None:
         raise InputError(f"{where}.criterion", f"must be one of {', '.join(CRITERIA)}, got {s.criterion!r}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Alignment:
     """A similarity taking the prediction onto the GT: ``x' = scale * rotation @ x + translation``.
 
@@ -171,7 +171,7 @@ class Alignment:
     ``yaw_deg`` in [0, 360) is the rotation about +Y of its proper part; ``matrix`` (4,4) is the
     whole transform. ``inlier_ratio``: fraction of pred points within ``inlier_threshold`` (<=) of
     the GT points after the transform. ``candidates``: (scale, yaw, mirror) starts scored;
-    ``icp_runs``: ICP calls made.
+    ``icp_runs``: ICP calls made. Arrays are read-only; compare alignments by ``matrix``.
     """
 
     scale: float

@@ -6,7 +6,7 @@ longest side), a random yaw, a scale in 0.3–3 and a small translation (seeded)
 normalised as the protocol does (bbox centred, longest side 1) and aligned. Prints per-mesh rows
 and a summary (median time, ratio, F-score@0.05) and writes them to bench/results/align.md.
 
-    .venv/bin/python bench/bench_align.py [--meshes 4] [--naive-points 5000]
+    .venv/bin/python bench/bench_align.py [--meshes 4] [--naive-points 5000] [--crop 0.2 --skip-naive]
 """
 
 from __future__ import annotations
@@ -49,8 +49,10 @@ top_k = 6
 seed = 0
 ```
 Unknowns exposed as settings: scale range and count, yaw step, inlier definition, whether ICP fits
-scale. `criterion = "fscore"` (the default elsewhere) is safer against a prediction shrunk onto part
-of the GT; `naive_grid = true` runs the paper-literal full grid of ICPs (slow).
+scale. `criterion = "fscore"` (the default elsewhere) is safer: with 25% of the prediction cut away
+(`--crop 0.25 --skip-naive`, 29 meshes) "inliers" picked a wrong pose on 2 meshes (sofa_03 F 55,
+SHAPE_SORTER F 61) where "fscore" got 90 and 90. `naive_grid = true` runs the paper-literal full
+grid of ICPs (slow).
 """
 
 
@@ -84,7 +86,7 @@ def pick_meshes(n: int) -> list[tuple[str, str, Path]]:
     return out
 
 
-def case(path: Path, frame: str, rng: np.random.Generator, points: int, noise: float):
+def case(path: Path, frame: str, rng: np.random.Generator, points: int, noise: float, crop: float = 0.0):
     import trimesh
 
     m = load_mesh(path, frame=frame)
@@ -92,6 +94,10 @@ def case(path: Path, frame: str, rng: np.random.Generator, points: int, noise: f
     gt = normalise(trimesh.sample.sample_surface(tm, points, seed=int(rng.integers(1 << 31)))[0])
     pred = normalise(trimesh.sample.sample_surface(tm, points, seed=int(rng.integers(1 << 31)))[0])
     pred = pred + rng.normal(0.0, noise, pred.shape)
+    if crop > 0:  # a missing part: drop the pred points farthest along a random horizontal direction
+        a = rng.uniform(0, 2 * np.pi)
+        proj = pred @ [np.cos(a), 0.0, np.sin(a)]
+        pred = pred[proj <= np.quantile(proj, 1.0 - crop)]
     yaw, scale = float(rng.uniform(0, 360)), float(np.exp(rng.uniform(np.log(0.3), np.log(3.0))))
     pred = scale * pred @ yaw_matrix(yaw).T + rng.uniform(-0.1, 0.1, 3)
     return normalise(pred), gt, yaw, scale
@@ -104,6 +110,8 @@ def main(argv=None) -> int:
     ap.add_argument("--naive-points", type=int, default=5000, help="ICP points per naive-grid run")
     ap.add_argument("--noise", type=float, default=0.005)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--crop", type=float, default=0.0, help="fraction of the pred cut away (a missing part)")
+    ap.add_argument("--skip-naive", action="store_true", help="only the two align variants")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "align.md")
     args = ap.parse_args(argv)
     if not (DATA / "manifest.json").exists():
@@ -116,9 +124,12 @@ def main(argv=None) -> int:
     header = "| mesh | yaw° | scale | align s | align F | align(inliers) s | align(inliers) F | naive s | naive F | ratio |"
     print(header)
     for mid, frame, path in pick_meshes(args.meshes):
-        pred, gt, yaw, scale = case(path, frame, rng, args.points, args.noise)
+        pred, gt, yaw, scale = case(path, frame, rng, args.points, args.noise, args.crop)
         r = {"mesh": mid, "yaw": yaw, "scale": scale}
         for key, fn, st in (("fast", align, fast), ("paper", align, paper), ("naive", naive_grid_align, naive)):
+            if key == "naive" and args.skip_naive:
+                r[key + "_s"], r[key + "_f"] = float("nan"), float("nan")
+                continue
             t0 = time.perf_counter()
             a = fn(pred, gt, settings=st)
             r[key + "_s"] = time.perf_counter() - t0
