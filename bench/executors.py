@@ -79,9 +79,10 @@ class LocalProcessExecutor:
                 if conn.poll():
                     try:
                         status, value, err = conn.recv()
-                    except EOFError:
-                        status, value, err = "crashed", None, "worker closed its pipe without a result"
-                    p.join(5)
+                        p.join(5)
+                    except EOFError:  # died without sending: a hard crash
+                        p.join()
+                        status, value, err = "crashed", None, f"worker process exited with code {p.exitcode}"
                     conn.close()
                     yield Outcome(t, status, value, err, elapsed)
                 elif not p.is_alive():

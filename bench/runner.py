@@ -21,6 +21,7 @@ from svrbench.datasets.errors import InputError
 
 from .config import MethodSpec, RunConfig
 from .planner import plan_protocol
+from .protocol import GEOMETRY_METRICS
 from .records import digest, file_sha256, make_record, provenance, read_json, record_path, write_json_atomic
 
 
@@ -64,9 +65,10 @@ class Runner:
         t = time.perf_counter()
         ds = config.dataset
         opts = dict(ds.options)
-        for k in ("path", "frame"):
-            if getattr(ds, k):
-                opts[k] = getattr(ds, k)
+        if ds.path:
+            opts["root"] = ds.path
+        if ds.frame:
+            opts["frame"] = ds.frame
         opts.setdefault("seed", ds.seed)
         self.dataset = load_dataset(ds.name, **opts)
         items = list(self.dataset.items())
@@ -214,8 +216,14 @@ class Runner:
             pred = load_mesh(rec["mesh_path"], rec.get("frame", "y-up"))
             gt = load_mesh(task.item.gt_path, task.item.gt_frame)
             res = evaluate_meshes(pred, gt, proto, load_s=time.perf_counter() - t)
-            skipped = {**plan.left_out, **res.skipped}
-            metrics, notes = dict(res.metrics), dict(res.notes)
+            # records hold only the protocol's metrics (evaluate's JSON lists every key, null when not asked)
+            metrics = {k: v for k, v in res.metrics.items() if k in plan.geometry}
+            skipped = {k: v for k, v in {**plan.left_out, **res.skipped}.items()
+                       if k not in GEOMETRY_METRICS or k in plan.geometry}
+            others = [m for m in GEOMETRY_METRICS if m not in plan.geometry]
+            if others:
+                skipped["other_metrics"] = f"not asked by protocol {pn}: {', '.join(others)}"
+            notes = dict(res.notes)
             timings = {"reconstruct_s": rec_s, **res.timings}
             if plan.image:
                 from .image_eval import evaluate_images

@@ -1,0 +1,127 @@
+"""`svrbench run`: per-item isolation, statuses, caching and resume."""
+
+import json
+import os
+import sys
+import time
+
+import pytest
+import trimesh
+
+from svrbench.bench.cli import main
+from svrbench.bench.config import load_config, parse_config
+from svrbench.bench.executors import InlineExecutor, LocalProcessExecutor
+from svrbench.datasets import InputError
+
+PY = sys.executable
+
+
+def _sleep(t):
+    time.sleep(t)
+    return t
+
+
+def _task(t):
+    if t == 11:
+        os._exit(7)  # a crash that no exception handler sees
+    return _sleep(t)
+
+
+def test_executor_kills_hung_task_and_contains_crashes():
+    ex = LocalProcessExecutor(workers=2, poll_s=0.01)
+    out = {o.task: o for o in ex.run(_task, [0.01, 30, 11], lambda t: 1.0)}
+    assert out[0.01].status == "done" and out[0.01].value == 0.01
+    assert out[30].status == "timeout" and "timed out after 1 s" in out[30].error
+    assert out[11].status == "crashed" and "code 7" in out[11].error
+    inline = list(InlineExecutor().run(lambda t: 1 / t, [0], lambda t: 1))
+    assert inline[0].status == "crashed" and "ZeroDivisionError" in inline[0].error
+
+
+def write_config(tmp_path, methods: str, protocols='["onet"]') -> str:
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.icosphere(3, 0.5).export(meshes / "ball.ply")
+    trimesh.creation.box((1.0, 0.5, 0.3)).export(meshes / "brick.obj")
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(f"""
+[run]
+out = "{tmp_path / 'out'}"
+seed = 0
+workers = 2
+[dataset]
+name = "folder"
+path = "meshes"
+{methods}
+[protocols]
+names = {protocols}
+""")
+    return str(cfg)
+
+
+def records(out):
+    return {tuple(p.relative_to(out / "records").parts[:3]): json.loads(p.read_text())
+            for p in (out / "records").rglob("record.json")}
+
+
+def test_statuses_isolation_cache_and_resume(tmp_path, capsys):
+    methods = f"""
+[[methods]]
+id = "oracle"
+[[methods]]
+id = "raises"
+command = ["{PY}", "-c", "import sys; sys.stderr.write('boom on purpose'); sys.exit(3)"]
+[[methods]]
+id = "hangs"
+command = ["{PY}", "-c", "import time; time.sleep(60)"]
+timeout_s = 2
+[[methods]]
+id = "nomesh"
+command = ["{PY}", "-c", "print('wrote nothing')"]
+"""
+    cfg = write_config(tmp_path, methods)
+    assert main(["run", cfg, "--quiet"]) == 0
+    out = tmp_path / "out"
+    recs = records(out)
+    assert len(recs) == 4 * 2
+    for (method, proto, item), r in recs.items():
+        assert proto == "onet" and item in ("ball", "brick")
+        want = {"oracle": "ok", "raises": "failed", "hangs": "timeout", "nomesh": "failed"}[method]
+        assert r["status"] == want, (method, r["error"])
+        assert r["key"] and r["svrbench"]["version"] and r["machine"]["cpus"]
+    assert "boom on purpose" in recs[("raises", "onet", "ball")]["error"]
+    assert recs[("oracle", "onet", "ball")]["metrics"]["chamfer_l1"] < 1e-2
+    assert recs[("oracle", "onet", "ball")]["metrics"]["fscore"]["0.01"] > 99
+    assert "render" in recs[("oracle", "onet", "ball")]["skipped"]  # geometry-only protocol: no renders
+    assert (out / "logs" / "oracle" / "ball.log").exists()
+    capsys.readouterr()
+
+    # a second run of a finished config computes nothing
+    assert main(["run", cfg, "--quiet"]) == 0
+    assert "8 cached, computed: nothing to compute" in capsys.readouterr().out
+    before = {k: r["key"] for k, r in records(out).items()}
+
+    # a killed run resumes: only the missing record is recomputed
+    (out / "records" / "oracle" / "onet" / "brick" / "record.json").unlink()
+    assert main(["run", cfg, "--quiet"]) == 0
+    assert "7 cached, computed: ok 1" in capsys.readouterr().out
+    assert {k: r["key"] for k, r in records(out).items()} == before
+
+
+def test_config_errors_name_the_key(tmp_path):
+    with pytest.raises(InputError, match=r"c.toml: run.workers.*must be int"):
+        parse_config({"run": {"workers": "two"}, "dataset": {"name": "synthetic"}, "methods": [{"id": "oracle"}]},
+                     "c.toml", tmp_path)
+    with pytest.raises(InputError, match=r"methods\[1\].label.*duplicate"):
+        parse_config({"dataset": {"name": "synthetic"}, "methods": [{"id": "oracle"}, {"id": "oracle"}]}, "c.toml",
+                     tmp_path)
+    with pytest.raises(InputError, match=r"dataset.nmae.*unknown key"):
+        parse_config({"dataset": {"name": "x", "nmae": 1}, "methods": [{"id": "oracle"}]}, "c.toml", tmp_path)
+    with pytest.raises(InputError, match="config file not found"):
+        load_config(tmp_path / "missing.toml")
+
+
+def test_unknown_method_fails_before_running(tmp_path, capsys):
+    cfg = write_config(tmp_path, '[[methods]]\nid = "elipsoid"\n')
+    assert main(["run", cfg, "--quiet"]) == 2
+    assert "did you mean 'ellipsoid'" in capsys.readouterr().err
+    assert not (tmp_path / "out" / "records").exists()
