@@ -10,10 +10,18 @@ duplicate positions, as ``load_mesh`` does, to get the watertight mesh back).
 
 Every object has a GT reference camera (seeded elevation in [5°, 40°], azimuth in [0°, 360°),
 fov 49.1°, 256², radius fitted so the object fills 85% of the view, looking at its bbox centre)
-and a reference view (RGB + mask PNG) made by :func:`make_reference_view`, the one function to
-swap for a PBR renderer. Files are cached under ``<cache>/synthetic/v<SYNTHETIC_VERSION>-seed<seed>``
-(``<cache>`` = ``$SVRBENCH_CACHE`` or ``~/.cache/svrbench``); generation writes into a temporary
-folder renamed into place, and the same seed gives byte-identical files.
+and a reference view (RGB + mask PNG) made by :func:`make_reference_view`: a path-traced PBR render
+of the GLB with the benchmark's mitsuba renderer (bench/render: fixed lighting, ``REFERENCE_SPP``
+samples per pixel, sampler seed 0), its sRGB colour composited on white with the render's alpha
+(``metrics.image.composite``, the compositing every rendered prediction gets); the **mask is the
+rasterised pixel-centre coverage** (bench/raster.py) at the same exact camera, and pixels outside it
+are white. (The rasteriser's mask is exact and noise-free; mitsuba's ``alpha >= 0.5`` agrees with it
+to IoU >= 0.99 -- see tests/test_render_crosscheck.py -- but its Monte Carlo noise flips up to ~0.7 %
+of the silhouette pixels of thin objects at 64 spp.) Files are cached under
+``<cache>/synthetic/v<SYNTHETIC_VERSION>-seed<seed>-<mitsuba variant>`` (``<cache>`` =
+``$SVRBENCH_CACHE`` or ``~/.cache/svrbench``; the variant is in the path because ``llvm_ad_rgb`` and
+``scalar_rgb`` draw different samples); generation writes into a temporary folder renamed into place,
+and the same seed gives byte-identical files on the same machine and variant.
 """
 
 from __future__ import annotations
@@ -32,7 +40,8 @@ from svrbench.bench.camera import Camera
 from .errors import InputError
 from .item import Item, View
 
-SYNTHETIC_VERSION = "1"
+SYNTHETIC_VERSION = "2"  # 2: path-traced PBR reference views (1: unlit rasterised albedo)
+REFERENCE_SPP = 64  # samples per pixel of the reference renders (~40 dB vs 1024 spp; bench/results/render.md)
 GENERATION_COUNT = 0  # how many times this process generated the set (the cache test reads it)
 _INDEX = "index.json"
 
@@ -45,7 +54,10 @@ def cache_root(cache_dir: str | Path | None = None) -> Path:
 
 
 def synthetic_dir(seed: int = 0, cache_dir: str | Path | None = None) -> Path:
-    return cache_root(cache_dir) / "synthetic" / f"v{SYNTHETIC_VERSION}-seed{int(seed)}"
+    """``<cache>/synthetic/v<version>-seed<seed>-<mitsuba variant>`` (probes the variant once per process)."""
+    from svrbench.bench.render.variant import choose_variant
+
+    return cache_root(cache_dir) / "synthetic" / f"v{SYNTHETIC_VERSION}-seed{int(seed)}-{choose_variant()}"
 
 
 def object_specs() -> list[tuple[str, str, int]]:
@@ -114,12 +126,32 @@ def _export_glb(v, f, mat, path: Path) -> None:
     trimesh.Trimesh(vs, fs, visual=visual, process=False).export(str(path), file_type="glb")
 
 
-def make_reference_view(item: Item, camera: Camera) -> View:
-    """The synthetic set's reference view of ``item`` at ``camera`` (albedo rasteriser for now;
-    the one place a PBR renderer will plug in)."""
-    from .views import render_reference_view
+def make_reference_view(item: Item, camera: Camera, scene=None, raster=None) -> View:
+    """The synthetic set's reference view of ``item`` at ``camera``: mitsuba PBR render (``REFERENCE_SPP``
+    spp, seed 0) composited on white with its alpha; mask = the rasteriser's pixel-centre coverage;
+    white outside the mask. ``scene`` / ``raster``: a prebuilt RenderScene / RasterScene of the GT."""
+    from svrbench.bench.raster import RasterScene
+    from svrbench.bench.render.scene import RenderScene
+    from svrbench.metrics.image import composite
 
-    return render_reference_view(item, camera)
+    scene = scene or RenderScene.from_file(item.gt_path, frame=item.gt_frame)
+    raster = raster or RasterScene.from_file(item.gt_path, frame=item.gt_frame)
+    r = scene.render(camera, spp=REFERENCE_SPP, outputs=("rgb", "alpha"), seed=0)
+    mask = raster.render(camera, ("mask",)).mask
+    rgb = composite(r.rgb_srgb, r.alpha)
+    rgb[~mask] = 1.0
+    return View(rgb=rgb, mask=mask, camera=camera, source="rendered-from-gt")
+
+
+def renderer_info() -> dict:
+    """What made the reference views (recorded in index.json)."""
+    import mitsuba
+
+    from svrbench.bench.render.variant import choose_variant
+
+    return {"renderer": f"mitsuba {mitsuba.__version__}", "variant": choose_variant(), "spp": REFERENCE_SPP,
+            "sampler_seed": 0, "lighting": "bench/render/lighting.py defaults",
+            "rgb": "sRGB composited on white with the render's alpha", "mask": "rasterised pixel-centre coverage"}
 
 
 def _sha256(path: Path) -> str:
@@ -152,7 +184,9 @@ def generate_synthetic(out_dir: str | Path, seed: int = 0, view_fn=None) -> Path
                         "sha256": {n: _sha256(out / n) for n in (glb.name, f"{oid}.png", f"{oid}_mask.png")}})
     (out / "cameras.json").write_text(json.dumps(cameras, indent=1, sort_keys=True) + "\n")
     index = {"name": "synthetic", "version": SYNTHETIC_VERSION, "seed": int(seed), "frame": "y-up",
-             "placement": "resting on y=0, centred in x and z", "units": "metres", "objects": entries}
+             "placement": "resting on y=0, centred in x and z", "units": "metres",
+             "reference_views": renderer_info() if view_fn is make_reference_view else {"view_fn": view_fn.__name__},
+             "objects": entries}
     (out / _INDEX).write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")  # written last: marks complete
     return out
 
@@ -215,5 +249,5 @@ def load_synthetic(seed: int = 0, cache_dir: str | Path | None = None, regenerat
     return SyntheticDataset(seed, cache_dir, regenerate)
 
 
-__all__ = ["SYNTHETIC_VERSION", "SyntheticDataset", "load_synthetic", "generate_synthetic", "ensure_synthetic",
+__all__ = ["SYNTHETIC_VERSION", "REFERENCE_SPP", "renderer_info", "SyntheticDataset", "load_synthetic", "generate_synthetic", "ensure_synthetic",
            "make_reference_view", "synthetic_dir", "object_specs", "build_object"]

@@ -35,7 +35,8 @@ def test_synthetic_size_categories_and_protocol(synth):
     assert len({i.category for i in items}) >= 8
     assert len({i.id for i in items}) == len(items)
     assert any(i.textured for i in items) and not all(i.textured for i in items)
-    assert "v1-seed0" in str(synth.root)
+    assert f"v2-seed0-{synth._index['reference_views']['variant']}" in str(synth.root)
+    assert synth._index["reference_views"]["spp"] >= 16
 
 
 def test_synthetic_meshes_watertight_upright_and_sized(synth):
@@ -72,6 +73,11 @@ def test_synthetic_reference_view_matches_camera(synth):
     ys, xs = np.nonzero(v.mask)
     assert max(np.ptp(ys), np.ptp(xs)) > 0.7 * 256
     assert (v.rgb[~v.mask] == 1.0).all()
+    # a path-traced PBR render, not unlit albedo: an untextured (one base colour) object is shaded
+    plain = next(i for i in synth.items() if not i.textured)
+    pv = synth.reference_view(plain)
+    lum = pv.rgb[pv.mask] @ np.array([0.2126, 0.7152, 0.0722])
+    assert np.percentile(lum, 95) - np.percentile(lum, 5) > 0.1
 
 
 def test_synthetic_byte_identical_and_cached(synth, synth_cache, tmp_path):
@@ -82,7 +88,9 @@ def test_synthetic_byte_identical_and_cached(synth, synth_cache, tmp_path):
     other = synthetic.generate_synthetic(tmp_path / "again", seed=0)
     assert _hashes(other) == first
     # a different seed changes the set
-    seed1 = synthetic.generate_synthetic(tmp_path / "s1", seed=1)
+    from svrbench.datasets.views import render_reference_view  # rasterised views: only meshes/cameras matter here
+
+    seed1 = synthetic.generate_synthetic(tmp_path / "s1", seed=1, view_fn=render_reference_view)
     assert _hashes(seed1)["cameras.json"] != first["cameras.json"]
     assert _hashes(seed1)["chair_00.glb"] != first["chair_00.glb"]
     # the cache is reused: loading again generates nothing and touches no file
