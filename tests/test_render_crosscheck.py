@@ -28,3 +28,46 @@ def test_mitsuba_alpha_matches_raster_mask(shared_data, rel, frame, cam):
     alpha = RenderScene.from_file(path, frame=frame).render(cam, spp=64, outputs=("alpha",)).alpha
     assert mask.sum() > 500  # the object is in view
     assert mask_iou(alpha >= 0.5, mask) >= 0.99
+
+
+@pytest.fixture(scope="module")
+def synthetic_items(tmp_path_factory):
+    """The synthetic set's GLBs and GT cameras (reference images rasterised: they play no part here)."""
+    from svrbench.datasets import synthetic
+    from svrbench.datasets.views import render_reference_view
+
+    cache = tmp_path_factory.mktemp("cache")
+    synthetic.generate_synthetic(synthetic.synthetic_dir(0, cache), seed=0, view_fn=render_reference_view)
+    return synthetic.load_synthetic(0, cache).items()
+
+
+def test_mitsuba_alpha_matches_raster_mask_every_synthetic_object_and_rig(synthetic_items):
+    """Every object x every rig (reference + 2 deterministic views of each other rig; the full product
+    is bench/crosscheck_masks.py), each object normalised as its rig says: IoU >= 0.99 everywhere."""
+    xc = pytest.importorskip("svrbench.bench.crosscheck_masks")
+    try:
+        raster.RasterScene.from_arrays(np.eye(3), np.array([[0, 1, 2]])).render(Camera(0, 0, 3, width=8, height=8), ("mask",))
+    except Exception as e:  # no GL context on this machine
+        pytest.skip(f"rasteriser unavailable: {type(e).__name__}: {e}")
+    assert len(synthetic_items) == 29
+    worst = {}
+    for it in synthetic_items:
+        for rig, i, iou, px in xc.object_ious(it, views=xc.subset_views):
+            assert px > 200, (it.id, rig, i)  # the object is in view
+            if iou < worst.get(rig, (2.0,))[0]:
+                worst[rig] = (iou, it.id, i)
+    assert set(worst) == set(xc.RIGS)
+    bad = {r: w for r, w in worst.items() if w[0] < 0.99}
+    assert not bad, bad
+
+
+def test_crosscheck_detects_a_one_pixel_shift(synthetic_items):
+    """The check can fail: the same mitsuba mask shifted by one pixel falls well below the threshold."""
+    from svrbench.bench.render.scene import RenderScene
+
+    it = next(i for i in synthetic_items if i.category == "chair")
+    cam = it.camera.resized(128)
+    alpha = RenderScene.from_file(it.gt_path, sampler="multijitter").render(cam, spp=16, outputs=("alpha",)).alpha
+    mask = raster.RasterScene.from_file(it.gt_path).render(cam, outputs=("mask",)).mask
+    assert mask_iou(alpha >= 0.5, mask) > 0.95
+    assert mask_iou(np.roll(alpha >= 0.5, 1, axis=1), mask) < 0.9

@@ -15,6 +15,10 @@ def __getattr__(name):
         from . import cli
 
         return getattr(cli, name)
+    if name == "rig_cameras":
+        from .rigcams import rig_cameras
+
+        return rig_cameras
     if name in ("choose_variant",):
         from . import variant
 
@@ -23,4 +27,4 @@ def __getattr__(name):
 
 
 __all__ = ["RenderScene", "RenderOutput", "DEFAULT_SPP", "MAX_IMAGE_SIDE", "OUTPUTS", "linear_to_srgb",
-           "render_rig", "default_reference_camera", "choose_variant"]
+           "render_rig", "default_reference_camera", "choose_variant", "rig_cameras"]

@@ -40,8 +40,9 @@ def render_rig(path, rig_name: str, out_dir, size: int | None = None, spp: int |
                seed: int = 0) -> list[dict]:
     """Render every view of ``rig_name`` for the mesh at ``path`` into ``out_dir``; returns the camera list.
     The scene is built once; only the sensor changes per view."""
-    from svrbench.bench.rigs import load_rig, rig_spec
+    from svrbench.bench.rigs import rig_spec
 
+    from .rigcams import rig_cameras
     from .scene import RenderScene
 
     spec = rig_spec(rig_name)
@@ -50,11 +51,9 @@ def render_rig(path, rig_name: str, out_dir, size: int | None = None, spp: int |
     out.mkdir(parents=True, exist_ok=True)
     if spec.kind == "reference" and reference_camera is None:
         reference_camera = default_reference_camera(scene.bounds, size=size or 256)
-    cams = load_rig(rig_name, reference_camera=reference_camera, seed=seed, size=size)
-    if normalize and spec.normalize is not None:
-        s, c = spec.normalize.transform(*scene.bounds)
-        cams = [Camera(k.elevation, k.azimuth, k.radius / s, k.fov_deg, k.width, k.height,
-                       tuple(float(x) for x in (np.asarray(k.target) / s + c))) for k in cams]
+    cams, norm = rig_cameras(rig_name, scene.bounds, size, reference_camera, seed, normalize)
+    if norm is not None:
+        s, c = norm
         (out / "normalization.json").write_text(json.dumps(
             {"rig": rig_name, "centre": "bbox", "longest_side": spec.normalize.longest_side, "scale": s,
              "bbox_centre": c.tolist(), "note": "cameras moved instead of the mesh: x_rig = scale * (x - bbox_centre)"},

@@ -16,6 +16,8 @@ Outputs (:class:`RenderOutput`), all (H,W[,3]) float32, row 0 = top, column 0 = 
 Integrators: ``path`` (max_depth 6) for principled materials; ``path`` max_depth 3 (direct light + one
 bounce) when every part is diffuse-only; depth/normal come from an ``aov`` integrator around it; a pass
 without ``rgb`` uses a cheap inner integrator (no BSDF sampling) only to get alpha. Film: box filter.
+Sampler: ``independent`` (default); ``multijitter`` (stratified, spp must be a perfect square) is
+offered for coverage checks, where it estimates alpha with far less noise at the same spp.
 Limits: image sides 1..``MAX_IMAGE_SIDE`` (2048) px; spp 1..65536; the camera must lie outside the
 scene's bounding box (else InputError).
 """
@@ -41,6 +43,7 @@ DEFAULT_SPP = 32  # from bench_render.py (b): ~36.5-37 dB vs 1024 spp at 256^2, 
 MAX_IMAGE_SIDE = 2048
 MAX_SPP = 65536
 RADIANCE_CLAMP = 64.0
+SAMPLERS = ("independent", "multijitter")
 
 
 def linear_to_srgb(x: np.ndarray) -> np.ndarray:
@@ -147,7 +150,11 @@ class RenderScene:
     """A mesh's mitsuba scene plus cached sensors and integrators. Build with :meth:`from_file`."""
 
     def __init__(self, parts: list[Part], notes=(), lighting: _lighting.Lighting = _lighting.Lighting(),
-                 normalization: tuple[float, np.ndarray] | None = None, where: str = "<mesh>"):
+                 normalization: tuple[float, np.ndarray] | None = None, where: str = "<mesh>",
+                 sampler: str = "independent"):
+        if sampler not in SAMPLERS:
+            raise InputError("sampler", f"unknown sampler {sampler!r}; use one of {', '.join(SAMPLERS)}")
+        self.sampler = sampler
         self.mi = set_variant()
         self.variant = self.mi.variant()
         self.parts, self.notes, self.lighting, self.where = parts, list(notes), lighting, where
@@ -166,9 +173,9 @@ class RenderScene:
 
     @classmethod
     def from_file(cls, path, frame: str = "y-up", normalize: bool | float = False,
-                  lighting: _lighting.Lighting = _lighting.Lighting()) -> "RenderScene":
+                  lighting: _lighting.Lighting = _lighting.Lighting(), sampler: str = "independent") -> "RenderScene":
         """Load ``path`` (declared ``frame``). ``normalize``: False, True (bbox centred at the origin,
-        longest side 1) or a number (that longest side)."""
+        longest side 1) or a number (that longest side). ``sampler``: one of SAMPLERS."""
         parts, notes = read_parts(path, frame)
         norm = None
         if normalize is not False and normalize is not None:
@@ -178,7 +185,7 @@ class RenderScene:
             c, s = 0.5 * (lo + hi), side / float(np.max(hi - lo))
             parts = [Part(s * (p.vertices - c), p.faces, p.normals, p.uv, p.material, p.colors) for p in parts]
             norm = (s, c)
-        return cls(parts, notes, lighting, norm, str(path))
+        return cls(parts, notes, lighting, norm, str(path), sampler)
 
     def _mesh(self, i: int, p: Part):
         mi = self.mi
@@ -205,7 +212,7 @@ class RenderScene:
         if key not in self._sensors:
             self._sensors[key] = mi.load_dict({
                 "type": "perspective", "fov": key[2], "fov_axis": "y", "near_clip": self._clip[0],
-                "far_clip": self._clip[1],
+                "far_clip": self._clip[1], "sampler": {"type": self.sampler},
                 "film": {"type": "hdrfilm", "width": key[0], "height": key[1], "rfilter": {"type": "box"},
                          "pixel_format": "rgba"}})
         sensor = self._sensors[key]
@@ -254,6 +261,8 @@ class RenderScene:
         spp = DEFAULT_SPP if spp is None else int(spp)
         if not 1 <= spp <= MAX_SPP:
             raise InputError("spp", f"samples per pixel must be in 1..{MAX_SPP}, got {spp}")
+        if self.sampler == "multijitter" and round(spp ** 0.5) ** 2 != spp:
+            raise InputError("spp", f"the multijitter sampler needs a square number of samples per pixel, got {spp}")
         self.check_camera(camera)
         w, h = int(camera.width), int(camera.height)
         spp_pass = 0  # mitsuba splits large renders into passes itself
