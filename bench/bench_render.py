@@ -1,11 +1,11 @@
 """Renderer benchmarks (results in bench/results/render.md).
 
-(a) One-2-3-45 24-view rig, 256^2, 16 spp, one object: scene built once (sensor swapped per view)
+(a) One-2-3-45 24-view rig, 256^2, 16 spp, one synthetic object (--object, default chair_00): scene built once (sensor swapped per view)
     vs the scene reloaded for every view; ratio of total times.
 (b) Error against run time: PSNR (sRGB composited on white) of n-spp renders vs a 1024-spp reference,
     n = 1, 2, 4, ..., 256, with the time per frame.
 
-Run: .venv/bin/python bench/bench_render.py [--data ../shared/data]
+Run: .venv/bin/python bench/bench_render.py [--data ../shared/data] [--object ID] [--only-a]
 """
 
 from __future__ import annotations
@@ -24,8 +24,9 @@ from svrbench.metrics.image import composite, psnr
 
 
 def rig_cameras(scene: RenderScene, size: int) -> list[Camera]:
-    s, c = rig_spec("one2345_24").normalize.transform(*scene.bounds)
-    return [Camera(k.elevation, k.azimuth, k.radius / s, k.fov_deg, size, size, tuple(c)) for k in load_rig("one2345_24")]
+    from svrbench.bench.render.rigcams import rig_cameras as _rc
+
+    return _rc("one2345_24", scene.bounds, size=size)[0]
 
 
 def bench_reuse(mesh: Path, size=256, spp=16, outputs=("rgb", "alpha")) -> dict:
@@ -40,10 +41,15 @@ def bench_reuse(mesh: Path, size=256, spp=16, outputs=("rgb", "alpha")) -> dict:
         scene.render(cam, spp=spp, seed=i, outputs=outputs)
     once = time.perf_counter() - t0
     t0 = time.perf_counter()
-    for i, cam in enumerate(cams):
+    for i, cam in enumerate(cams):  # honest baseline: read the file, build the scene, render
         RenderScene.from_file(mesh).render(cam, spp=spp, seed=i, outputs=outputs)
     reload = time.perf_counter() - t0
-    return {"variant": scene.variant, "build_s": build, "once_s": once, "reload_s": reload, "ratio": reload / once}
+    t0 = time.perf_counter()
+    for i in range(len(cams)):
+        RenderScene.from_file(mesh)
+    build_only = time.perf_counter() - t0
+    return {"variant": scene.variant, "build_s": build, "once_s": once, "reload_s": reload, "ratio": reload / once,
+            "build_only_s": build_only}
 
 
 def bench_spp(mesh: Path, size=256, ref_spp=1024, max_spp=256) -> tuple[str, list[tuple[int, float, float]]]:
@@ -67,17 +73,22 @@ def bench_spp(mesh: Path, size=256, ref_spp=1024, max_spp=256) -> tuple[str, lis
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(Path(__file__).resolve().parents[2] / "shared" / "data"))
+    ap.add_argument("--object", default="chair_00", help="synthetic object id for (a) (synthetic set, seed 0)")
     a, _ = ap.parse_known_args()
     data = Path(a.data)
+    import svrbench.datasets  # noqa: F401  (import order)
+    from svrbench.datasets.synthetic import load_synthetic
+
+    synth = {i.id: i for i in load_synthetic(0).items()}[a.object]
     spot = data / "classic" / "spot" / "spot.obj"
     stool = data / "furniture" / "painted_wooden_stool" / "painted_wooden_stool_1k.gltf"
     print(f"machine: {platform.machine()} {platform.processor() or ''}, python {platform.python_version()}")
     for label, kw in (("rgb+alpha, 16 spp", {}), ("alpha+depth AOV-only, 4 spp", {"spp": 4, "outputs": ("alpha", "depth")})):
-        r = bench_reuse(spot, **kw)
-        print(f"(a) one2345_24 rig, 24 views 256^2 {label}, spot.obj, variant {r['variant']}")
+        r = bench_reuse(Path(synth.gt_path), **kw)
+        print(f"(a) one2345_24 rig, 24 views 256^2 {label}, synthetic {a.object}, variant {r['variant']}")
         print(f"    scene built once: {r['once_s']:.2f} s total ({1000 * r['once_s'] / 24:.0f} ms/view)")
         print(f"    reloaded per view: {r['reload_s']:.2f} s total ({1000 * r['reload_s'] / 24:.0f} ms/view)")
-        print(f"    ratio reload / once: {r['ratio']:.2f}x")
+        print(f"    ratio reload / once: {r['ratio']:.2f}x (scene builds alone: {1000 * r['build_only_s'] / 24:.1f} ms each)")
     if "--only-a" in __import__("sys").argv:
         return
     for name, mesh in (("spot.obj (diffuse, textured)", spot), ("painted_wooden_stool (glTF PBR, 3 textures)", stool)):
