@@ -138,7 +138,9 @@ def parse_config(data: Mapping[str, Any], source: str, base_dir: Path) -> RunCon
     _check(protos, _PROTOCOL_KEYS, f"{w}: protocols")
     names = tuple(protos.get("names", ["onet"]))
     if not names or not all(isinstance(n, str) for n in names):
-        raise InputError(f"{w}: protocols.names", "must be a non-empty list of protocol names")
+        raise InputError(f"{w}: protocols.names", "must be a non-empty list of protocol names or .toml paths")
+    names = tuple(str(base_dir / n) if n.endswith(".toml") and not Path(n).is_absolute() and (base_dir / n).exists()
+                  else n for n in names)
     workers = int(run.get("workers", 2))
     if workers < 1:
         raise InputError(f"{w}: run.workers", "must be >= 1")

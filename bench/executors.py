@@ -1,9 +1,11 @@
 """Executors: the narrow seam between the runner and where tasks run.
 
 An executor takes tasks with a per-task timeout and yields one :class:`Outcome` per task as each
-finishes. ``LocalProcessExecutor`` runs each task in its own forked process (so a hang can be
-killed and a crash stays contained), at most ``workers`` at a time. A distributed engine only needs
-to implement ``run(fn, tasks)`` the same way.
+finishes. ``LocalProcessExecutor`` runs each task in its own process (so a hang can be killed and a
+crash stays contained), at most ``workers`` at a time. Processes come from a ``forkserver``: a
+clean server process that never ran GL, LLVM or BLAS threads of the caller, so a child cannot
+inherit a lock held by a thread of the parent; ``fn`` and the tasks must therefore be picklable.
+A distributed engine only needs to implement ``run(fn, tasks, timeout_of)`` the same way.
 """
 
 from __future__ import annotations
@@ -55,12 +57,14 @@ def _child(fn, task, conn) -> None:
 
 
 class LocalProcessExecutor:
-    """One forked process per task, ``workers`` at a time; a task past its timeout is killed."""
+    """One process per task, ``workers`` at a time; a task past its timeout is killed with its group."""
 
-    def __init__(self, workers: int = 2, poll_s: float = 0.05):
+    def __init__(self, workers: int = 2, poll_s: float = 0.05, start_method: str = "forkserver"):
         self.workers = max(1, int(workers))
         self.poll_s = poll_s
-        self._ctx = mp.get_context("fork")
+        self._ctx = mp.get_context(start_method)
+        if start_method == "forkserver":  # imported once in the server, inherited by every task
+            self._ctx.set_forkserver_preload(["numpy", "scipy.spatial", "svrbench.bench.evaluate"])
 
     def run(self, fn, tasks, timeout_of):
         pending = list(tasks)

@@ -25,7 +25,8 @@ class ProtocolPlan:
 
 def plan_protocol(protocol: Protocol, textured_gt: bool) -> ProtocolPlan:
     geometry = protocol.geometry_metrics
-    image = tuple(protocol.image.metrics) if protocol.image else ()
+    im = protocol.image
+    image = tuple(dict.fromkeys(im.metrics + im.novel_metrics)) if im else ()
     rigs = tuple(protocol.image.rigs) if image else ()
     left: dict[str, str] = {}
     if not geometry:

@@ -65,11 +65,13 @@ class ImageSpec:
     spp: int = 0  # 0: the renderer's default
     background: str = "white"
     alpha: str = "blend"  # "blend": alpha-composite; "hard": alpha == 0 -> background (Magic123/RealFusion)
-    metrics: tuple[str, ...] = ()
+    metrics: tuple[str, ...] = ()  # on the reference rig, and on every rig unless novel_metrics is set
+    novel_metrics: tuple[str, ...] = ()  # on the other (novel-view) rigs
     lpips_net: str = "alex"
     lpips_size: int = 0  # 0: native size
     psnr_size: int = 0
     clip_model: str = "ViT-B-16"
+    clip_mode: str = "reference"  # "reference": each view vs the reference image; "paired": view i vs GT view i
 
 
 @dataclass(frozen=True)
@@ -141,6 +143,7 @@ _CHOICES = {
     "metrics.fscore_op": ("<=", "<"), "metrics.fscore_on": ("distance", "squared"),
     "metrics.volume_iou_method": ("auto", "manifold", "occupancy"),
     "image.background": ("white", "black"), "image.alpha": ("blend", "hard"), "image.lpips_net": ("alex", "vgg"),
+    "image.clip_mode": ("reference", "paired"),
 }
 
 
@@ -182,7 +185,9 @@ def parse_protocol(data: Mapping[str, Any], where: str) -> Protocol:
         if k not in data:
             raise InputError(where, f"missing required key {k!r}")
     metrics = _section(MetricSpec, data.get("metrics", {}), "metrics", where)
-    names = expand_metric_names(metrics.names, f"{where}: metrics.names")
+    names = expand_metric_names(metrics.names, f"{where}: metrics.names") if metrics.names else ()
+    if any(n not in GEOMETRY_METRICS for n in names):
+        raise InputError(f"{where}: metrics.names", "image metrics go in [image] metrics")
     if any(t <= 0 for t in metrics.fscore_thresholds):
         raise InputError(f"{where}: metrics.fscore_thresholds", "thresholds must be positive")
     metrics = replace(metrics, names=names, fscore_thresholds=tuple(float(t) for t in metrics.fscore_thresholds))
@@ -201,7 +206,19 @@ def parse_protocol(data: Mapping[str, Any], where: str) -> Protocol:
     image = None
     if "image" in data:
         image = _section(ImageSpec, data["image"], "image", where)
-        expand_metric_names(image.metrics, f"{where}: image.metrics")
+        for key in ("metrics", "novel_metrics"):
+            got = getattr(image, key)
+            if got and any(n not in IMAGE_METRICS for n in expand_metric_names(got, f"{where}: image.{key}")):
+                raise InputError(f"{where}: image.{key}", f"only image metrics: {', '.join(IMAGE_METRICS)}")
+        if not image.metrics and not image.novel_metrics:
+            raise InputError(f"{where}: image.metrics", "an [image] table needs metrics")
+        from .rigs import RIG_NAMES
+
+        for r in image.rigs:
+            if r not in RIG_NAMES:
+                raise InputError(f"{where}: image.rigs", f"unknown rig {r!r}; known: {', '.join(RIG_NAMES)}")
+    if not names and image is None:
+        raise InputError(f"{where}: metrics.names", "a protocol needs at least one metric")
     return Protocol(
         name=data["name"], title=data.get("title", data["name"]), paper=data["paper"], code=data.get("code", ""),
         approximate=data.get("approximate", False), notes=data.get("notes", ""), units=data.get("units", ""),

@@ -24,6 +24,7 @@ def run(args) -> int:
         return 0
     for r in rows:
         flag = " (APPROXIMATE)" if r["approximate"] else ""
+        f = f", F@{r['fscore_thresholds']} ({r['fscore_op']})" if "fscore" in r["metrics"] else ""
         print(f"{r['name']}{flag}\n    {r['paper']}\n    n={r['samples']}, align={'yes' if r['alignment'] else 'no'}, "
-              f"metrics={','.join(r['metrics'])}, F@{r['fscore_thresholds']} ({r['fscore_op']})\n    {r['units']}")
+              f"metrics={','.join(r['metrics'])}{f}\n    {r['units']}")
     return 0

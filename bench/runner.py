@@ -9,6 +9,7 @@ and the run goes on.
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import time
@@ -20,6 +21,7 @@ from pathlib import Path
 from svrbench.datasets.errors import InputError
 
 from .config import MethodSpec, RunConfig
+from .executors import InlineExecutor
 from .planner import plan_protocol
 from .protocol import GEOMETRY_METRICS
 from .records import digest, file_sha256, make_record, provenance, read_json, record_path, write_json_atomic
@@ -74,7 +76,7 @@ class Runner:
         items = list(self.dataset.items())
         self.items = items[: ds.limit] if ds.limit else items
         self.dataset_s = time.perf_counter() - t
-        self.protocols = {n: load_protocol(n) for n in config.protocols}
+        self.protocols = {p.name: p for p in map(load_protocol, config.protocols)}  # names or .toml paths
         self.protocol_hash = {n: digest(p.__dict__) for n, p in self.protocols.items()}
         self._register_methods()
 
@@ -102,7 +104,7 @@ class Runner:
             ih = self._input_hash(item)
             for m in self.cfg.methods:
                 keys, todo = {}, []
-                for pn in self.cfg.protocols:
+                for pn in self.protocols:
                     key = digest([m.fingerprint(), cfg_hash, ih, pn, self.protocol_hash[pn]])
                     keys[pn] = key
                     old = read_json(record_path(self.out, m.label, pn, item.id))
@@ -120,11 +122,13 @@ class Runner:
     def run(self) -> RunSummary:
         t0 = time.perf_counter()
         tasks, cached = self.plan()
-        summary = RunSummary(planned=len(self.items) * len(self.cfg.methods) * len(self.cfg.protocols), cached=cached)
+        summary = RunSummary(planned=len(self.items) * len(self.cfg.methods) * len(self.protocols), cached=cached)
         summary.stage_s["dataset_s"] = self.dataset_s
         self._write_run_json(summary, finished=False)
         n = len(tasks)
-        for i, oc in enumerate(self.executor.run(self._task, tasks, lambda t: t.method.timeout_s), 1):
+        os.environ.setdefault("SVRBENCH_MITSUBA_VARIANT", _variant())  # probe once, not in every worker
+        fn = functools.partial(_run_in_worker, self.cfg) if not isinstance(self.executor, InlineExecutor) else self._task
+        for i, oc in enumerate(self.executor.run(fn, tasks, _timeout_of), 1):
             task = oc.task
             if oc.status == "done":
                 recs = oc.value
@@ -229,7 +233,7 @@ class Runner:
                 from .image_eval import evaluate_images
 
                 im = evaluate_images(rec["mesh_path"], rec.get("frame", "y-up"), task.item, proto, plan,
-                                     res.pred_to_gt, self.dataset)
+                                     res.pred_to_gt, self.dataset, self.out / "cache" / "gt_renders", self.cfg.seed)
                 metrics.update(im.metrics)
                 skipped.update(im.skipped)
                 notes.update(im.notes)
@@ -246,10 +250,31 @@ class Runner:
             "config": self.cfg.raw, "config_path": self.cfg.source, "finished": finished,
             "dataset": {"name": self.dataset.name, "version": str(self.dataset.version), "items": len(self.items),
                         "attribution": getattr(self.dataset, "attribution", None)},
-            "methods": [m.label for m in self.cfg.methods], "protocols": list(self.cfg.protocols),
+            "methods": [m.label for m in self.cfg.methods], "protocols": list(self.protocols),
             "summary": {"planned": summary.planned, "cached": summary.cached, "counts": summary.counts,
                         "stage_s": summary.stage_s, "wall_s": summary.wall_s},
             "attribution": getattr(self.dataset, "attribution", None), **provenance()})
+
+
+def _timeout_of(task: Task) -> float:
+    return task.method.timeout_s
+
+
+def _variant() -> str:
+    from .render.variant import choose_variant
+
+    return choose_variant()
+
+
+_WORKER_RUNNER: "Runner | None" = None
+
+
+def _run_in_worker(cfg: RunConfig, task: Task) -> list[dict]:
+    """Entry point of a worker process: a Runner for this config (built once per process), one task."""
+    global _WORKER_RUNNER
+    if _WORKER_RUNNER is None or _WORKER_RUNNER.cfg != cfg:
+        _WORKER_RUNNER = Runner(cfg, executor=InlineExecutor(), progress=False)
+    return _WORKER_RUNNER._task(task)
 
 
 @contextmanager

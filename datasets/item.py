@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 
-from svrbench.bench.camera import Camera
+if TYPE_CHECKING:  # a runtime import would be circular (bench.camera uses datasets.errors)
+    from svrbench.bench.camera import Camera
 
 
 @dataclass(frozen=True, eq=False)

@@ -68,6 +68,23 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(vn, n, out=np.zeros_like(vn), where=n > 0)
 
 
+def _write_with_materials(gt_path, gt_frame: str, transform: np.ndarray, out: Path) -> Path:
+    """The GT scene with its materials, moved into the canonical frame and by ``transform``, as GLB."""
+    import trimesh
+
+    from svrbench.datasets.frames import frame_matrix
+
+    scene = trimesh.load(str(gt_path), force="scene", process=False)
+    m = np.eye(4)
+    m[:3, :3] = frame_matrix(gt_frame)
+    scene.apply_transform(transform @ m)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp.glb")
+    scene.export(str(tmp))
+    tmp.replace(out)
+    return out
+
+
 class OracleMethod:
     """GT mesh under a declared similarity transform, surface noise and decimation (see module doc)."""
 
@@ -117,11 +134,15 @@ class OracleMethod:
             v = v + vertex_normals(v, f) * rng.normal(0.0, self.sigma, size=(len(v), 1))
             meta["noise"] = {"sigma": self.sigma, "seed": int(ctx.seed if self.seed is None else self.seed)}
         t = self.transform
-        v = v @ t[:3, :3].T + t[:3, 3]
-        if np.linalg.det(t[:3, :3]) < 0:
-            f = f[:, ::-1]
         meta["transform"] = t.tolist()
-        out = write_mesh_glb(Path(workdir) / "mesh.glb", v, f)
+        if self.fraction == 1 and self.sigma == 0:  # geometry untouched: keep the GT's materials too
+            out = _write_with_materials(ctx.gt_path, ctx.gt_frame, t, Path(workdir) / "mesh.glb")
+            meta["materials"] = "kept from the GT"
+        else:
+            v = v @ t[:3, :3].T + t[:3, 3]
+            if np.linalg.det(t[:3, :3]) < 0:
+                f = f[:, ::-1]
+            out = write_mesh_glb(Path(workdir) / "mesh.glb", v, f)
         sw.lap("write")
         return Reconstruction(mesh_path=str(out), frame="y-up", timings=sw.timings(),
                               camera=getattr(view, "camera", None), meta=meta)

@@ -95,7 +95,9 @@ def test_missing_file_and_unknown_protocol(tmp_path, capsys):
     assert "did you mean 'onet'" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("offset,scale", [(1e6, 1.0), (0.0, 1e-6), (0.0, 1e6), (1e6, 1e-6)])
+# (offset 1e6 with scale 1e-6 is left out: float64 itself cannot hold a 1e-6-sized object at 1e6,
+# spacing 1.2e-10, so the input already differs by ~1e-4 relative before svrbench sees it.)
+@pytest.mark.parametrize("offset,scale", [(1e6, 1.0), (0.0, 1e-6), (0.0, 1e6), (-1e6, 1e6)])
 def test_far_offsets_and_extreme_scales_do_not_change_metrics(offset, scale):
     base = asym_mesh()
     pred = base.copy()

@@ -1,0 +1,201 @@
+"""Image metrics of a prediction against the GT: both rendered with mitsuba on the protocol's rigs.
+
+The prediction is rendered after alignment, in the GT's frame (``pred_to_gt``), and both are then
+normalised by the GT's rig normalisation (e.g. One-2-3-45: bbox centred, longest side 0.8), so the
+same pixel means the same place. On the ``reference`` rig the GT image is the dataset's reference
+view (the method's input). GT renders are cached per item under ``<run>/cache/gt_renders``.
+PSNR of identical images is inf per view; rig means cap it at ``PSNR_CAP_DB`` (stated in notes).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .protocol import ImageSpec, Protocol
+
+BACKGROUNDS = {"white": (1.0, 1.0, 1.0), "black": (0.0, 0.0, 0.0)}
+
+
+@dataclass(frozen=True)
+class ImageEval:
+    metrics: dict  # metric -> {rig: value}
+    skipped: dict
+    notes: dict
+    render_s: float
+    per_view: dict = field(default_factory=dict)  # rig -> metric -> [values]
+
+
+def _transformed_parts(parts, m: np.ndarray):
+    """Parts with vertices x -> M x (4x4 similarity); normals rotated; winding flipped on reflection."""
+    lin, t = m[:3, :3], m[:3, 3]
+    flip = np.linalg.det(lin) < 0
+    nrm = np.linalg.inv(lin).T
+    out = []
+    for p in parts:
+        n = p.normals @ nrm.T
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        out.append(replace(p, vertices=p.vertices @ lin.T + t, faces=p.faces[:, ::-1].copy() if flip else p.faces,
+                           normals=n))
+    return out
+
+
+def _rig_matrix(rig: str, gt_bounds: np.ndarray) -> np.ndarray:
+    from .rigs import rig_spec
+
+    spec = rig_spec(rig)
+    m = np.eye(4)
+    if spec.normalize is not None:
+        s, c = spec.normalize.transform(gt_bounds[0], gt_bounds[1])
+        m[:3, :3] *= s
+        m[:3, 3] = -s * np.asarray(c)
+    return m
+
+
+def _scene(path: str, frame: str, m: np.ndarray):
+    from .render.scene import RenderScene, read_parts
+
+    parts, notes = read_parts(path, frame)
+    return RenderScene(_transformed_parts(parts, m), notes, where=str(path))
+
+
+def _prepare(rgb: np.ndarray, alpha: np.ndarray, spec: ImageSpec) -> np.ndarray:
+    from svrbench.metrics.image import composite
+
+    bg = BACKGROUNDS[spec.background]
+    if spec.alpha == "hard":  # Magic123 / RealFusion: alpha == 0 -> background, else the colour as rendered
+        return np.where((alpha > 0)[..., None], rgb, np.asarray(bg, np.float32)).astype(np.float32)
+    return composite(rgb, alpha, bg)
+
+
+def _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache: Path | None):
+    """GT (rgb composited, alpha) per camera; cached on disk per item, rig, size and spp."""
+    if rig == "reference":
+        view = dataset.reference_view(item)
+        return [(view.rgb.astype(np.float32), view.mask.astype(np.float32))]
+    key = cache / f"{item.id}-{rig}-{spec.size}-{spec.spp}.npz" if cache else None
+    if key is not None and key.exists():
+        with np.load(key) as z:
+            return list(zip(z["rgb"], z["alpha"]))
+    scene = _scene(item.gt_path, item.gt_frame, _rig_matrix(rig, gt_bounds))
+    out = []
+    for c in cams:
+        r = scene.render(c, spp=spec.spp or None, outputs=("rgb", "alpha"))
+        out.append((_prepare(r.rgb_srgb, r.alpha, spec), r.alpha.astype(np.float32)))
+    if key is not None:
+        import tempfile
+
+        key.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=key.parent, suffix=".npz", delete=False) as fh:
+            np.savez_compressed(fh, rgb=np.stack([o[0] for o in out]), alpha=np.stack([o[1] for o in out]))
+        Path(fh.name).replace(key)  # atomic: two workers may render the same GT at once
+    return out
+
+
+def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, plan, pred_to_gt: np.ndarray,
+                    dataset, cache_dir: Path | None = None, seed: int = 0) -> ImageEval:
+    """Render prediction and GT on each rig of ``protocol.image`` and score every image metric asked."""
+    from svrbench.datasets.meshio import load_mesh
+    from svrbench.metrics import image as IM
+
+    from .rigs import load_rig
+
+    spec = protocol.image
+    t0 = time.perf_counter()
+    gt_bounds = load_mesh(item.gt_path, item.gt_frame).bounds()
+    metrics: dict = {m: {} for m in plan.image}
+    skipped, notes, per_view = {}, {}, {}
+    learned_reason: dict = {}
+    for rig in plan.rigs:
+        names = spec.metrics if rig == "reference" or not spec.novel_metrics else spec.novel_metrics
+        wanted = set(names)
+        if rig == "reference" and item.camera is None:
+            skipped[f"rig:{rig}"] = "item has no reference camera"
+            continue
+        cams = load_rig(rig, reference_camera=item.camera, seed=seed, size=None if rig == "reference" else spec.size)
+        gts = _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache_dir)
+        if rig == "reference":
+            h, w = gts[0][0].shape[:2]
+            cams = [cams[0].resized(w, h)]
+        scene = _scene(pred_path, pred_frame, _rig_matrix(rig, gt_bounds) @ pred_to_gt)
+        notes["render_variant"] = scene.variant
+        vals: dict = {m: [] for m in wanted}
+        preds = []
+        for cam, (g_rgb, g_alpha) in zip(cams, gts):
+            r = scene.render(cam, spp=spec.spp or None, outputs=("rgb", "alpha"))
+            p_rgb = _prepare(r.rgb_srgb, r.alpha, spec)
+            preds.append(p_rgb)
+            pm, gm = r.alpha >= 0.5, g_alpha >= 0.5
+            if "psnr" in wanted:
+                vals["psnr"].append(IM.psnr(*_resized((p_rgb, g_rgb), spec.psnr_size)))
+            if "psnr_masked" in wanted:
+                vals["psnr_masked"].append(IM.psnr_masked(p_rgb, g_rgb, pm | gm))
+            if "ssim" in wanted:
+                vals["ssim"].append(IM.ssim(p_rgb, g_rgb))
+            if "mask_iou" in wanted:
+                vals["mask_iou"].append(IM.mask_iou(pm, gm))
+            if "lpips" in wanted and "lpips" not in learned_reason:
+                from svrbench.metrics.lpips import lpips_score
+
+                v, why = lpips_score(p_rgb, g_rgb, net=spec.lpips_net, size=spec.lpips_size or None)
+                if v is None:
+                    learned_reason["lpips"] = why
+                else:
+                    vals["lpips"].append(v)
+        if {"clip", "clip_min"} & wanted and "clip" not in learned_reason:
+            cos = _clip_cosines(preds, [g for g, _ in gts], item, dataset, spec, rig)
+            if isinstance(cos, str):
+                learned_reason["clip"] = cos
+            else:
+                vals.setdefault("clip", []).extend(cos)
+        per_view[rig] = {k: v for k, v in vals.items() if v}
+        for m in names:
+            v = vals.get("clip" if m == "clip_min" else m, [])
+            if not v:
+                continue
+            if m == "psnr" or m == "psnr_masked":
+                capped = IM.cap_psnr(v)
+                if np.isinf(v).any():
+                    notes[f"{m}@{rig}"] = f"{int(np.isinf(v).sum())} identical view(s): inf capped at {IM.PSNR_CAP_DB} dB in the mean"
+                metrics[m][rig] = float(np.mean(capped)) if len(v) > 1 else float(v[0])
+            elif m == "clip_min":
+                metrics[m][rig] = float(np.min(v))
+            else:
+                metrics[m][rig] = float(np.mean(v))
+    for m in plan.image:
+        base = "clip" if m == "clip_min" else m
+        if base in learned_reason:
+            metrics[m] = None
+            skipped[m] = str(learned_reason[base])
+    return ImageEval(metrics, skipped, notes, time.perf_counter() - t0, per_view)
+
+
+def _resized(images, size: int):
+    """Images resized to ``size`` x ``size`` (bicubic) when ``size`` is set (e.g. RealFusion's PSNR at 800 px)."""
+    if not size or all(i.shape[:2] == (size, size) for i in images):
+        return images
+    from skimage.transform import resize
+
+    return tuple(np.clip(resize(i, (size, size, i.shape[2]), order=3, anti_aliasing=True), 0, 1).astype(np.float32)
+                 for i in images)
+
+
+def _clip_cosines(preds, gts, item, dataset, spec: ImageSpec, rig: str):
+    """Per-view cosine: against each GT view (``paired``) or the reference image (``reference``);
+    the reason string when the weights are missing."""
+    from svrbench.metrics._weights import WeightsUnavailable
+    from svrbench.metrics.clip import clip_embed
+
+    try:
+        if spec.clip_mode == "reference":
+            ref = dataset.reference_view(item).rgb.astype(np.float32)
+            e = clip_embed([ref, *preds], model=spec.clip_model)
+            return [float(x) for x in e[1:] @ e[0]]
+        e = clip_embed([*preds, *gts], model=spec.clip_model)
+        n = len(preds)
+        return [float(e[i] @ e[n + i]) for i in range(n)]
+    except WeightsUnavailable:
+        return "weights-unavailable"
