@@ -71,26 +71,30 @@ def _prepare(rgb: np.ndarray, alpha: np.ndarray, spec: ImageSpec) -> np.ndarray:
     return composite(rgb, alpha, bg)
 
 
-def _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache: Path | None):
-    """GT (rgb composited, alpha) per camera; cached on disk per item, rig, size and spp."""
+def _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache: Path | None, need_rgb: bool = True):
+    """GT (rgb composited or None, alpha) per camera; cached on disk per item, rig, size, spp and pass."""
     if rig == "reference":
         view = dataset.reference_view(item)
         return [(view.rgb.astype(np.float32), view.mask.astype(np.float32))]
-    key = cache / f"{item.id}-{rig}-{spec.size}-{spec.spp}.npz" if cache else None
+    passname = "rgba" if need_rgb else "alpha"
+    key = cache / f"{item.id}-{rig}-{spec.size}-{spec.spp}-{passname}.npz" if cache else None
     if key is not None and key.exists():
         with np.load(key) as z:
-            return list(zip(z["rgb"], z["alpha"]))
+            return list(zip(z["rgb"] if need_rgb else [None] * len(z["alpha"]), z["alpha"]))
     scene = _scene(item.gt_path, item.gt_frame, _rig_matrix(rig, gt_bounds))
     out = []
     for c in cams:
-        r = scene.render(c, spp=spec.spp or None, outputs=("rgb", "alpha"))
-        out.append((_prepare(r.rgb_srgb, r.alpha, spec), r.alpha.astype(np.float32)))
+        r = scene.render(c, spp=spec.spp or None, outputs=("rgb", "alpha") if need_rgb else ("alpha",))
+        out.append((_prepare(r.rgb_srgb, r.alpha, spec) if need_rgb else None, r.alpha.astype(np.float32)))
     if key is not None:
         import tempfile
 
         key.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=key.parent, suffix=".npz", delete=False) as fh:
-            np.savez_compressed(fh, rgb=np.stack([o[0] for o in out]), alpha=np.stack([o[1] for o in out]))
+            arrays = {"alpha": np.stack([o[1] for o in out])}
+            if need_rgb:
+                arrays["rgb"] = np.stack([o[0] for o in out])
+            np.savez_compressed(fh, **arrays)
         Path(fh.name).replace(key)  # atomic: two workers may render the same GT at once
     return out
 
@@ -116,17 +120,18 @@ def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, p
             skipped[f"rig:{rig}"] = "item has no reference camera"
             continue
         cams = load_rig(rig, reference_camera=item.camera, seed=seed, size=None if rig == "reference" else spec.size)
-        gts = _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache_dir)
+        need_rgb = bool(wanted - {"mask_iou"})  # masks alone need no path tracing: an alpha-only pass
+        gts = _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache_dir, need_rgb)
         if rig == "reference":
-            h, w = gts[0][0].shape[:2]
+            h, w = gts[0][1].shape[:2]
             cams = [cams[0].resized(w, h)]
         scene = _scene(pred_path, pred_frame, _rig_matrix(rig, gt_bounds) @ pred_to_gt)
         notes["render_variant"] = scene.variant
         vals: dict = {m: [] for m in wanted}
         preds = []
         for cam, (g_rgb, g_alpha) in zip(cams, gts):
-            r = scene.render(cam, spp=spec.spp or None, outputs=("rgb", "alpha"))
-            p_rgb = _prepare(r.rgb_srgb, r.alpha, spec)
+            r = scene.render(cam, spp=spec.spp or None, outputs=("rgb", "alpha") if need_rgb else ("alpha",))
+            p_rgb = _prepare(r.rgb_srgb, r.alpha, spec) if need_rgb else None
             preds.append(p_rgb)
             pm, gm = r.alpha >= 0.5, g_alpha >= 0.5
             if "psnr" in wanted:

@@ -126,7 +126,8 @@ class Runner:
         summary.stage_s["dataset_s"] = self.dataset_s
         self._write_run_json(summary, finished=False)
         n = len(tasks)
-        os.environ.setdefault("SVRBENCH_MITSUBA_VARIANT", _variant())  # probe once, not in every worker
+        if tasks and not os.environ.get("SVRBENCH_MITSUBA_VARIANT"):
+            os.environ["SVRBENCH_MITSUBA_VARIANT"] = _variant()  # probe once here, not in every worker
         fn = functools.partial(_run_in_worker, self.cfg) if not isinstance(self.executor, InlineExecutor) else self._task
         for i, oc in enumerate(self.executor.run(fn, tasks, _timeout_of), 1):
             task = oc.task

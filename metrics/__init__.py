@@ -1,8 +1,9 @@
-"""svrbench.metrics: geometry metrics as pure functions over arrays (image metrics live in
-``svrbench.metrics.image``, ``.lpips``, ``.clip``; import those modules directly)."""
+"""svrbench.metrics: geometry and image metrics as pure functions over arrays. The learned image
+metrics (``svrbench.metrics.lpips``, ``.clip``) import torch, so they are not re-exported here."""
 
 from .chamfer import (FScore, NNResult, accuracy, chamfer_l1, chamfer_l2, completeness, fscore,
                       hausdorff, nn_distances)
+from .image import PSNR_CAP_DB, cap_psnr, composite, hard_alpha_white, mask_iou, psnr, psnr_masked, ssim
 from .normals import normal_consistency
 from .sampling import SurfaceSamples, face_areas, sample_surface
 from .volume import VolumeIoU, is_watertight, volume_iou
@@ -20,4 +21,5 @@ __all__ = [
     "FScore", "NNResult", "SurfaceSamples", "VolumeIoU", "HIGHER_IS_BETTER", "accuracy",
     "chamfer_l1", "chamfer_l2", "completeness", "face_areas", "fscore", "hausdorff",
     "is_watertight", "nn_distances", "normal_consistency", "sample_surface", "volume_iou",
+    "PSNR_CAP_DB", "cap_psnr", "composite", "hard_alpha_white", "mask_iou", "psnr", "psnr_masked", "ssim",
 ]

@@ -105,3 +105,13 @@ def test_mesh_validation_and_cleaning():
         mesh_from_arrays(np.zeros((0, 3)), np.zeros((0, 3)), "e.ply")
     with pytest.raises(InputError, match="degenerate"):
         mesh_from_arrays([[0, 0, 0], [1, 1, 1], [2, 2, 2]], [[0, 1, 2]], "line.ply")
+
+
+def test_pymeshlab_repair_removes_non_manifold_edges():
+    # three triangles share the edge (0,1): non-manifold, which trimesh cleaning does not fix
+    v = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1.0]])
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    plain = mesh_from_arrays(v, f, "nm.ply")
+    assert len(plain.faces) == 3
+    fixed = mesh_from_arrays(v, f, "nm.ply", repair=True)
+    assert len(fixed.faces) < 3 and any("non-manifold repair removed" in c for c in fixed.cleaning)
