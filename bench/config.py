@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
 from svrbench.datasets.errors import InputError
+from svrbench.datasets.tomlio import read_toml
 
 _RUN_KEYS = {"out": str, "seed": int, "workers": int, "timeout_s": (int, float), "name": str}
 _DATASET_KEYS = {"name": str, "path": str, "frame": str, "limit": int, "seed": int, "options": dict}
@@ -154,10 +154,4 @@ def parse_config(data: Mapping[str, Any], source: str, base_dir: Path) -> RunCon
 
 def load_config(path: str | Path) -> RunConfig:
     path = Path(path)
-    if not path.exists():
-        raise InputError(path, "config file not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(path, f"invalid TOML: {e}") from None
-    return parse_config(data, str(path), path.resolve().parent)
+    return parse_config(read_toml(path), str(path), path.resolve().parent)

@@ -7,12 +7,12 @@ name the file and the key (``onet.toml: metrics.fscore_op: ...``).
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from svrbench.datasets.errors import InputError
+from svrbench.datasets.tomlio import read_toml
 
 from .normalize import CENTERS, SCALES
 
@@ -241,13 +241,7 @@ def load_protocol(name_or_path: str) -> Protocol:
             near = difflib.get_close_matches(name_or_path, protocol_names(), 1)
             hint = f"; did you mean {near[0]!r}?" if near else f"; known: {', '.join(protocol_names())}"
             raise InputError("--protocol", f"unknown protocol {name_or_path!r}{hint}")
-    if not path.exists():
-        raise InputError(path, "protocol file not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(path, f"invalid TOML: {e}") from None
-    p = parse_protocol(data, path.name)
+    p = parse_protocol(read_toml(path), path.name)
     if path.parent == PROTOCOL_DIR and p.name != path.stem:
         raise InputError(f"{path.name}: name", f"must equal the file stem {path.stem!r}")
     return p

@@ -39,17 +39,12 @@ def apply_config(path: str | None) -> None:
     """Register the external ``[[methods]]`` of the TOML run config at ``path`` (if given)."""
     if not path:
         return
-    import tomllib
+    from svrbench.datasets.tomlio import read_toml
 
     from .registry import register_config_methods
 
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise InputError(p, "file not found") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-        raise InputError(p, f"cannot be read as TOML: {e}") from None
+    data = read_toml(p)
     methods = data.get("methods", [])
     if not isinstance(methods, list):
         raise InputError(p, "'methods' must be an array of tables ([[methods]])")

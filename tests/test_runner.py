@@ -116,7 +116,7 @@ def test_config_errors_name_the_key(tmp_path):
                      tmp_path)
     with pytest.raises(InputError, match=r"dataset.nmae.*unknown key"):
         parse_config({"dataset": {"name": "x", "nmae": 1}, "methods": [{"id": "oracle"}]}, "c.toml", tmp_path)
-    with pytest.raises(InputError, match="config file not found"):
+    with pytest.raises(InputError, match="missing.toml: file not found"):
         load_config(tmp_path / "missing.toml")
 
 

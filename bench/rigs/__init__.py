@@ -9,7 +9,6 @@ The TOML is validated when loaded; errors name the offending key (``rigs.toml: r
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -141,11 +140,9 @@ def parse_rigs(data: dict, where: str = "rigs.toml") -> dict[str, RigSpec]:
 
 @lru_cache(maxsize=1)
 def _rigs() -> dict[str, RigSpec]:
-    try:
-        data = tomllib.loads(RIGS_FILE.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(RIGS_FILE.name, f"invalid TOML: {e}") from None
-    return parse_rigs(data, RIGS_FILE.name)
+    from svrbench.datasets.tomlio import read_toml
+
+    return parse_rigs(read_toml(RIGS_FILE), RIGS_FILE.name)
 
 
 def rig_spec(name: str) -> RigSpec:
