@@ -257,8 +257,14 @@ class Runner:
             "attribution": getattr(self.dataset, "attribution", None), **provenance()})
 
 
+EVAL_GRACE_S = 120.0  # per protocol, on top of the method's own timeout
+
+
 def _timeout_of(task: Task) -> float:
-    return task.method.timeout_s
+    """When the executor kills a task: the method's timeout (which an external command enforces itself,
+    killing its own process group) plus time to evaluate each protocol, so that a killed worker never
+    leaves an external command behind."""
+    return task.method.timeout_s + EVAL_GRACE_S * len(task.protocols)
 
 
 def _variant() -> str:
