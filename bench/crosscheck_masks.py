@@ -34,7 +34,8 @@ def subset_views(item_id: str, rig: str, n: int, k: int = 2) -> list[int]:
     return [(h + i * step) % n for i in range(k)]
 
 
-def object_ious(item, rigs=RIGS, size: int = SIZE, spp: int = SPP, views=None, seed: int = 0) -> list[tuple]:
+def object_ious(item, rigs=RIGS, size: int = SIZE, spp: int = SPP, views=None, seed: int = 0,
+                sampler: str = SAMPLER) -> list[tuple]:
     """[(rig, view index, IoU, raster mask pixels)] for one dataset Item. ``views(item_id, rig, n)``
     picks view indices (default: all)."""
     import numpy as np
@@ -44,7 +45,7 @@ def object_ious(item, rigs=RIGS, size: int = SIZE, spp: int = SPP, views=None, s
     from svrbench.bench.render.scene import RenderScene
     from svrbench.metrics.image import mask_iou
 
-    scene = RenderScene.from_file(item.gt_path, frame=item.gt_frame, sampler=SAMPLER)
+    scene = RenderScene.from_file(item.gt_path, frame=item.gt_frame, sampler=sampler)
     raster = RasterScene.from_file(item.gt_path, frame=item.gt_frame)
     rows = []
     for rig in rigs:
@@ -66,18 +67,20 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=SIZE)
     ap.add_argument("--spp", type=int, default=SPP)
     ap.add_argument("--seed", type=int, default=0, help="dataset seed (and the metta rig's seed)")
+    ap.add_argument("--sampler", default=SAMPLER, choices=("multijitter", "independent"))
     ap.add_argument("--out", default=str(Path(__file__).with_name("results") / "crosscheck.md"))
     a = ap.parse_args()
     ds = load_synthetic(a.seed)
     t0 = time.perf_counter()
     rows = []
     for it in ds.items():
-        rows += [(it.id, *r) for r in object_ious(it, size=a.size, spp=a.spp, seed=a.seed)]
+        rows += [(it.id, *r) for r in object_ious(it, size=a.size, spp=a.spp, seed=a.seed, sampler=a.sampler)]
     dt = time.perf_counter() - t0
     lines = ["# Mask convention cross-check: mitsuba alpha >= 0.5 vs rasterised pixel-centre mask", "",
-             f"Command: `.venv/bin/python bench/crosscheck_masks.py --size {a.size} --spp {a.spp} --seed {a.seed}`",
+             f"Command: `.venv/bin/python bench/crosscheck_masks.py --size {a.size} --spp {a.spp} --seed {a.seed} "
+             f"--sampler {a.sampler}`",
              f"Machine: {platform.machine()} CPU (2 cores, shared with other jobs); {len(rows)} views, {dt:.0f} s.",
-             f"Mitsuba alpha-only pass, {a.spp} spp, sampler `{SAMPLER}`, {a.size}²; objects normalised as each rig says "
+             f"Mitsuba alpha-only pass, {a.spp} spp, sampler `{a.sampler}`, {a.size}²; objects normalised as each rig says "
              "(cameras moved, bench/render/rigcams.py).", "",
              "| rig | views | min IoU | at (object, view) | mean IoU | views < 0.99 |", "|---|---|---|---|---|---|"]
     for rig in RIGS:
