@@ -1,8 +1,8 @@
 """Image metrics of a prediction against the GT: both rendered with mitsuba on the protocol's rigs.
 
-The prediction is rendered after alignment, in the GT's frame (``pred_to_gt``), and both are then
-normalised by the GT's rig normalisation (e.g. One-2-3-45: bbox centred, longest side 0.8), so the
-same pixel means the same place. On the ``reference`` rig the GT image is the dataset's reference
+The prediction is rendered after alignment, in the GT's frame (``pred_to_gt``), by the same cameras as
+the GT: the rig's cameras placed for the GT's normalisation (e.g. One-2-3-45: bbox centred, longest side
+0.8; ``render.rigcams``), so the same pixel means the same place. On the ``reference`` rig the GT image is the dataset's reference
 view (the method's input). GT renders are cached per item under ``<run>/cache/gt_renders``.
 PSNR of identical images is inf per view; rig means cap it at ``PSNR_CAP_DB`` (stated in notes).
 """
@@ -43,18 +43,6 @@ def _transformed_parts(parts, m: np.ndarray):
     return out
 
 
-def _rig_matrix(rig: str, gt_bounds: np.ndarray) -> np.ndarray:
-    from .rigs import rig_spec
-
-    spec = rig_spec(rig)
-    m = np.eye(4)
-    if spec.normalize is not None:
-        s, c = spec.normalize.transform(gt_bounds[0], gt_bounds[1])
-        m[:3, :3] *= s
-        m[:3, 3] = -s * np.asarray(c)
-    return m
-
-
 def _scene(path: str, frame: str, m: np.ndarray):
     from .render.scene import RenderScene, read_parts
 
@@ -81,7 +69,9 @@ def _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache: Path | None, nee
     if key is not None and key.exists():
         with np.load(key) as z:
             return list(zip(z["rgb"] if need_rgb else [None] * len(z["alpha"]), z["alpha"]))
-    scene = _scene(item.gt_path, item.gt_frame, _rig_matrix(rig, gt_bounds))
+    from .render.scene import RenderScene
+
+    scene = RenderScene.from_file(item.gt_path, item.gt_frame)
     out = []
     for c in cams:
         r = scene.render(c, spp=spec.spp or None, outputs=("rgb", "alpha") if need_rgb else ("alpha",))
@@ -105,7 +95,7 @@ def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, p
     from svrbench.datasets.meshio import load_mesh
     from svrbench.metrics import image as IM
 
-    from .rigs import load_rig
+    from .render.rigcams import rig_cameras
 
     spec = protocol.image
     t0 = time.perf_counter()
@@ -119,13 +109,14 @@ def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, p
         if rig == "reference" and item.camera is None:
             skipped[f"rig:{rig}"] = "item has no reference camera"
             continue
-        cams = load_rig(rig, reference_camera=item.camera, seed=seed, size=None if rig == "reference" else spec.size)
+        cams, _ = rig_cameras(rig, gt_bounds, size=None if rig == "reference" else spec.size,
+                              reference_camera=item.camera, seed=seed)  # the rig's normalisation moves the cameras
         need_rgb = bool(wanted - {"mask_iou"})  # masks alone need no path tracing: an alpha-only pass
         gts = _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache_dir, need_rgb)
         if rig == "reference":
             h, w = gts[0][1].shape[:2]
             cams = [cams[0].resized(w, h)]
-        scene = _scene(pred_path, pred_frame, _rig_matrix(rig, gt_bounds) @ pred_to_gt)
+        scene = _scene(pred_path, pred_frame, pred_to_gt)
         notes["render_variant"] = scene.variant
         vals: dict = {m: [] for m in wanted}
         preds = []
