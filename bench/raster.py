@@ -50,6 +50,10 @@ def _renderer(width: int, height: int):
     key = (int(width), int(height))
     r = _RENDERERS.get(key)
     if r is None:
+        if not _RENDERERS:  # free GL contexts before interpreter teardown (PyOpenGL prints junk otherwise)
+            import atexit
+
+            atexit.register(release_renderers)
         r = _RENDERERS[key] = _pyrender().OffscreenRenderer(width, height)
     return r
 
