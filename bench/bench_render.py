@@ -15,11 +15,10 @@ import platform
 import time
 from pathlib import Path
 
-import numpy as np
 
 from svrbench.bench.camera import Camera
 from svrbench.bench.render.scene import RenderScene
-from svrbench.bench.rigs import load_rig, rig_spec
+from svrbench.bench.rigs import rig_spec
 from svrbench.metrics.image import composite, psnr
 
 

@@ -7,7 +7,7 @@ name the file and the key (``onet.toml: metrics.fscore_op: ...``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
