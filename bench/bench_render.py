@@ -15,7 +15,6 @@ import platform
 import time
 from pathlib import Path
 
-
 from svrbench.bench.camera import Camera
 from svrbench.bench.render.scene import RenderScene
 from svrbench.bench.rigs import rig_spec
