@@ -59,8 +59,9 @@ def _prepare(rgb: np.ndarray, alpha: np.ndarray, spec: ImageSpec) -> np.ndarray:
     return composite(rgb, alpha, bg)
 
 
-def _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache: Path | None, need_rgb: bool = True):
-    """GT (rgb composited or None, alpha) per camera; cached on disk per item, rig, size, spp and pass."""
+def _gt_views(item, rig, cams, spec, dataset, gt_scene, cache: Path | None, need_rgb: bool = True):
+    """GT (rgb composited or None, alpha) per camera; cached on disk per item, rig, size, spp and pass.
+    ``gt_scene()`` gives the GT's render scene (built on first call, only when the cache misses)."""
     if rig == "reference":
         view = dataset.reference_view(item)
         return [(view.rgb.astype(np.float32), view.mask.astype(np.float32))]
@@ -69,9 +70,7 @@ def _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache: Path | None, nee
     if key is not None and key.exists():
         with np.load(key) as z:
             return list(zip(z["rgb"] if need_rgb else [None] * len(z["alpha"]), z["alpha"]))
-    from .render.scene import RenderScene
-
-    scene = RenderScene.from_file(item.gt_path, item.gt_frame)
+    scene = gt_scene()
     out = []
     for c in cams:
         r = scene.render(c, spp=spec.spp or None, outputs=("rgb", "alpha") if need_rgb else ("alpha",))
@@ -90,16 +89,25 @@ def _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache: Path | None, nee
 
 
 def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, plan, pred_to_gt: np.ndarray,
-                    dataset, cache_dir: Path | None = None, seed: int = 0) -> ImageEval:
-    """Render prediction and GT on each rig of ``protocol.image`` and score every image metric asked."""
+                    dataset, cache_dir: Path | None = None, seed: int = 0, gt_bounds: np.ndarray | None = None
+                    ) -> ImageEval:
+    """Render prediction and GT on each rig of ``protocol.image`` and score every image metric asked.
+    ``gt_bounds`` (2,3): the GT's canonical-frame bounds when the caller has the mesh loaded already.
+    One scene per mesh serves every rig (the rigs move cameras, not meshes)."""
+    from functools import cache
+
     from svrbench.datasets.meshio import load_mesh
     from svrbench.metrics import image as IM
 
     from .render.rigcams import rig_cameras
+    from .render.scene import RenderScene
 
     spec = protocol.image
     t0 = time.perf_counter()
-    gt_bounds = load_mesh(item.gt_path, item.gt_frame).bounds()
+    if gt_bounds is None:
+        gt_bounds = load_mesh(item.gt_path, item.gt_frame).bounds()
+    gt_scene = cache(lambda: RenderScene.from_file(item.gt_path, item.gt_frame))
+    pred_scene = cache(lambda: _scene(pred_path, pred_frame, pred_to_gt))
     metrics: dict = {m: {} for m in plan.image}
     skipped, notes, per_view = {}, {}, {}
     learned_reason: dict = {}
@@ -112,11 +120,11 @@ def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, p
         cams, _ = rig_cameras(rig, gt_bounds, size=None if rig == "reference" else spec.size,
                               reference_camera=item.camera, seed=seed)  # the rig's normalisation moves the cameras
         need_rgb = bool(wanted - {"mask_iou"})  # masks alone need no path tracing: an alpha-only pass
-        gts = _gt_views(item, rig, cams, spec, dataset, gt_bounds, cache_dir, need_rgb)
+        gts = _gt_views(item, rig, cams, spec, dataset, gt_scene, cache_dir, need_rgb)
         if rig == "reference":
             h, w = gts[0][1].shape[:2]
             cams = [cams[0].resized(w, h)]
-        scene = _scene(pred_path, pred_frame, pred_to_gt)
+        scene = pred_scene()
         notes["render_variant"] = scene.variant
         vals: dict = {m: [] for m in wanted}
         preds = []
