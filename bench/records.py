@@ -25,8 +25,9 @@ def record_path(out: Path, method: str, protocol: str, item: str) -> Path:
     return Path(out) / "records" / method / protocol / item / "record.json"
 
 
-def _jsonable(x: Any) -> Any:
-    """JSON has no inf/nan: +-inf become the strings "inf"/"-inf", nan becomes null."""
+def jsonable(x: Any) -> Any:
+    """JSON-ready copy: numpy arrays and scalars as lists and numbers, paths as strings; JSON has no
+    inf/nan, so +-inf become the strings "inf"/"-inf" and nan becomes null."""
     if isinstance(x, float):
         if math.isnan(x):
             return None
@@ -34,11 +35,13 @@ def _jsonable(x: Any) -> Any:
             return "inf" if x > 0 else "-inf"
         return x
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if hasattr(x, "tolist"):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
+    if isinstance(x, Path):
+        return str(x)
     return x
 
 
@@ -49,7 +52,7 @@ def write_json_atomic(path: Path, data: Any) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(_jsonable(data), f, indent=1, sort_keys=True, allow_nan=False)
+            json.dump(jsonable(data), f, indent=1, sort_keys=True, allow_nan=False)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -75,7 +78,7 @@ def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
 
 
 def digest(obj: Any) -> str:
-    return hashlib.sha256(json.dumps(_jsonable(obj), sort_keys=True, default=str).encode()).hexdigest()
+    return hashlib.sha256(json.dumps(jsonable(obj), sort_keys=True, default=str).encode()).hexdigest()
 
 
 @lru_cache(maxsize=1)

@@ -15,7 +15,7 @@ import sys
 import time
 import traceback
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from svrbench.datasets.errors import InputError
@@ -173,21 +173,22 @@ class Runner:
         with _output_to(log):
             print(f"== {time.strftime('%Y-%m-%dT%H:%M:%S')} {task.method.label} {task.item.id} {task.protocols}")
             try:
-                rec, version, rec_s = self._reconstruct(task)
+                rec = self._reconstruct(task)
             except Exception as e:
                 traceback.print_exc()
                 status = "timeout" if type(e).__name__ == "MethodTimeout" else "failed"
                 return [self._write(task, pn, status, error=_err(e)) for pn in task.protocols]
-            return [self._evaluate(task, pn, rec, version, rec_s) for pn in task.protocols]
+            meshes: dict = {}  # pred and GT, loaded once for all protocols
+            return [self._evaluate(task, pn, rec, meshes) for pn in task.protocols]
 
     def _reconstruct(self, task: Task):
-        from svrbench.methods.base import MethodContext
+        from svrbench.methods.base import MethodContext, reconstruction_json
 
         work = self.out / "work" / task.method.label / task.item.id
         rkey = digest([task.method.fingerprint(), self.cfg.seed, task.input_hash])
         cached = read_json(work / "reconstruction.json")
-        if cached and cached.get("key") == rkey and Path(cached["mesh_path"]).exists():
-            return cached, cached.get("method_version"), cached["timings"].get("total_s", 0.0)
+        if cached and cached.get("key") == rkey and "method" in cached and Path(cached["mesh_path"]).exists():
+            return cached
         method = self.registry.get(task.method.id, **task.method.options)
         info = method.info()
         item = task.item
@@ -198,29 +199,34 @@ class Runner:
                             gt_frame=item.gt_frame, options={"item_id": item.id})
         work.mkdir(parents=True, exist_ok=True)
         r = method.reconstruct(view, work, ctx)
-        timings = dict(r.timings)
-        timings.setdefault("total_s", time.perf_counter() - t - view_s)
-        out = {"key": rkey, "mesh_path": str(r.mesh_path), "frame": r.frame, "timings": timings,
-               "method_version": info.version, "view_source": view.source, "view_s": view_s,
-               "trace": [{"mesh_path": s.mesh_path, "elapsed_s": s.elapsed_s, "label": s.label} for s in r.trace],
-               "output_hash": file_sha256(r.mesh_path)}
+        if "total_s" not in r.timings:
+            r = replace(r, timings={**r.timings, "total_s": time.perf_counter() - t - view_s})
+        out = reconstruction_json(info, r, key=rkey, view_source=view.source, view_s=view_s,
+                                  output_hash=file_sha256(r.mesh_path))
         write_json_atomic(work / "reconstruction.json", out)
-        return out, info.version, timings["total_s"]
+        return out
 
-    def _evaluate(self, task: Task, pn: str, rec: dict, version, rec_s: float) -> dict:
+    def _evaluate(self, task: Task, pn: str, rec: dict, meshes: dict) -> dict:
+        """One protocol on the task's reconstruction ``rec`` (its reconstruction.json); ``meshes``
+        holds the loaded prediction and GT, shared by the task's protocols."""
         from svrbench.datasets.meshio import load_mesh
 
         from .evaluate import evaluate_meshes
 
         proto = self.protocols[pn]
         plan = plan_protocol(proto, bool(task.item.textured))
-        common = dict(method_version=version, hashes={"input": task.input_hash, "output": rec.get("output_hash")},
+        rec_s = rec["timings"].get("total_s", 0.0)
+        common = dict(method_version=rec["method"]["version"],
+                      hashes={"input": task.input_hash, "output": rec.get("output_hash")},
                       extra={"trace": rec.get("trace", []), "reference_view": rec.get("view_source")})
         try:
-            t = time.perf_counter()
-            pred = load_mesh(rec["mesh_path"], rec.get("frame", "y-up"))
-            gt = load_mesh(task.item.gt_path, task.item.gt_frame)
-            res = evaluate_meshes(pred, gt, proto, load_s=time.perf_counter() - t)
+            load_s = 0.0
+            if not meshes:
+                t = time.perf_counter()
+                pred = load_mesh(rec["mesh_path"], rec.get("frame", "y-up"))
+                meshes.update(pred=pred, gt=load_mesh(task.item.gt_path, task.item.gt_frame))
+                load_s = time.perf_counter() - t  # counted in the first protocol's record only
+            res = evaluate_meshes(meshes["pred"], meshes["gt"], proto, load_s=load_s)
             # records hold only the protocol's metrics (evaluate's JSON lists every key, null when not asked)
             metrics = {k: v for k, v in res.metrics.items() if k in plan.geometry}
             skipped = {k: v for k, v in {**plan.left_out, **res.skipped}.items()
@@ -234,7 +240,8 @@ class Runner:
                 from .image_eval import evaluate_images
 
                 im = evaluate_images(rec["mesh_path"], rec.get("frame", "y-up"), task.item, proto, plan,
-                                     res.pred_to_gt, self.dataset, self.out / "cache" / "gt_renders", self.cfg.seed)
+                                     res.pred_to_gt, self.dataset, self.out / "cache" / "gt_renders", self.cfg.seed,
+                                     gt_bounds=meshes["gt"].bounds())
                 metrics.update(im.metrics)
                 skipped.update(im.skipped)
                 notes.update(im.notes)

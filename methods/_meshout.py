@@ -1,15 +1,12 @@
-"""Writing method outputs: a mesh as GLB in the canonical frame, and ``reconstruction.json``."""
+"""Writing method outputs: a mesh as GLB in the canonical frame; a stopwatch for their timings."""
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
 
 import numpy as np
-
-from .base import MethodInfo, Reconstruction
 
 
 def write_mesh_glb(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> Path:
@@ -28,44 +25,6 @@ def write_mesh_glb(path: str | Path, vertices: np.ndarray, faces: np.ndarray) ->
     tmp.write_bytes(trimesh.exchange.gltf.export_glb(trimesh.Scene(mesh), include_normals=False))
     os.replace(tmp, path)
     return path
-
-
-def reconstruction_dict(info: MethodInfo, rec: Reconstruction, **extra) -> dict:
-    """A JSON-ready summary of a reconstruction (paths as given, camera as ``Camera.to_dict``)."""
-    return {
-        "method": {"id": info.id, "version": info.version, "output_frame": info.output_frame},
-        "mesh_path": rec.mesh_path,
-        "frame": rec.frame,
-        "timings": {k: float(v) for k, v in rec.timings.items()},
-        "camera": rec.camera.to_dict() if rec.camera is not None else None,
-        "trace": [{"mesh_path": t.mesh_path, "elapsed_s": float(t.elapsed_s), "label": t.label} for t in rec.trace],
-        "meta": _jsonable(dict(rec.meta)),
-        **_jsonable(extra),
-    }
-
-
-def write_json(path: str | Path, data: dict) -> Path:
-    """Write ``data`` as indented JSON atomically (temp file + rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, path)
-    return path
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, Path):
-        return str(x)
-    return x
 
 
 class Stopwatch:

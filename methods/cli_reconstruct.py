@@ -147,8 +147,10 @@ def _save_png(path: Path, arr: np.ndarray) -> None:
 def run(args) -> int:
     from svrbench.datasets.meshio import load_mesh
 
-    from ._meshout import reconstruction_dict, write_json, write_mesh_glb
-    from .base import MethodContext
+    from svrbench.bench.records import write_json_atomic
+
+    from ._meshout import write_mesh_glb
+    from .base import MethodContext, reconstruction_json
     from .cli_list import apply_config, parse_options
     from .registry import get_method
 
@@ -180,9 +182,9 @@ def run(args) -> int:
     else:
         m = load_mesh(src, rec.frame)
         write_mesh_glb(mesh_out, m.vertices, m.faces)
-    data = reconstruction_dict(info, rec, seed=args.seed, reference=source, output_mesh=str(mesh_out),
+    data = reconstruction_json(info, rec, seed=args.seed, reference=source, output_mesh=str(mesh_out),
                                output_frame="y-up")
-    write_json(out / "reconstruction.json", data)
+    write_json_atomic(out / "reconstruction.json", data)
     print(f"{info.id} {info.version}: wrote {mesh_out} and {out / 'reconstruction.json'} "
           f"(total {rec.timings.get('total_s', float('nan')):.3f} s)")
     return 0
