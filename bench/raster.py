@@ -29,6 +29,7 @@ import numpy as np
 
 from svrbench.bench.camera import Camera
 from svrbench.datasets.errors import InputError
+from svrbench.metrics.image import linear_to_srgb
 
 OUTPUTS = ("rgb", "mask", "depth", "normal", "face_id")
 DEFAULT_ALBEDO = (0.7, 0.7, 0.7)  # sRGB, for meshes without any colour
@@ -56,11 +57,6 @@ def _renderer(width: int, height: int):
             atexit.register(release_renderers)
         r = _RENDERERS[key] = _pyrender().OffscreenRenderer(width, height)
     return r
-
-
-def _linear_to_srgb(c: np.ndarray) -> np.ndarray:
-    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
-    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055)
 
 
 @dataclass(frozen=True)
@@ -106,7 +102,7 @@ def _part_from_geometry(g, v: np.ndarray, f: np.ndarray, texture_override: np.nd
             tex = texture_override
         fac = getattr(mat, "baseColorFactor", None)
         fac = np.ones(4) if fac is None else np.asarray(fac, dtype=np.float64) / (255.0 if np.asarray(fac).dtype == np.uint8 else 1.0)
-        fac = (*_linear_to_srgb(fac[:3]).tolist(), float(fac[3]))
+        fac = (*linear_to_srgb(fac[:3]).tolist(), float(fac[3]))
         if uv is None or len(uv) != len(v):
             tex, uv = None, None
         return _Part(v, f, uv=uv, texture=tex, factor=fac)

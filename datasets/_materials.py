@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from svrbench.metrics.image import srgb_to_linear
+
 TEX_SIZE = 128
 
 
@@ -100,11 +102,6 @@ _BY_CATEGORY = {
 }
 
 
-def _srgb_to_linear(c):
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
 def material_for(category: str, rng, style: int) -> MaterialSpec:
     """A seeded material for an object of ``category`` (``style`` picks among the choices)."""
     choices = _BY_CATEGORY[category]
@@ -112,7 +109,7 @@ def material_for(category: str, rng, style: int) -> MaterialSpec:
     rough = round(float(rng.uniform(r0, r1)), 3)
     if pattern == "plain":
         c = _PLAIN[int(rng.integers(0, len(_PLAIN)))]
-        lin = tuple(round(float(v), 4) for v in _srgb_to_linear(c))
+        lin = tuple(round(float(v), 4) for v in srgb_to_linear(c))
         return MaterialSpec(f"{category}-plain", lin, rough, metallic)
     pal = _PALETTES[pattern]
     c0, c1 = pal[int(rng.integers(0, len(pal)))]

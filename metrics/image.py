@@ -14,6 +14,18 @@ import numpy as np
 PSNR_CAP_DB = 100.0
 
 
+def srgb_to_linear(x, dtype=np.float64) -> np.ndarray:
+    """The sRGB transfer function inverted (IEC 61966-2-1), on values clipped to [0,1], computed in ``dtype``."""
+    x = np.clip(np.asarray(x, dtype=dtype), 0.0, 1.0)
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(dtype)
+
+
+def linear_to_srgb(x, dtype=np.float64) -> np.ndarray:
+    """Linear [0,1] values (clipped) to sRGB, computed in ``dtype``."""
+    x = np.clip(np.asarray(x, dtype=dtype), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(dtype)
+
+
 def _check_pair(a, b, what=("a", "b")):
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.shape != b.shape:

@@ -19,12 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from svrbench.metrics.image import srgb_to_linear
+
 DEFAULT_GREY = (0.5, 0.5, 0.5)
-
-
-def srgb_to_linear(x: np.ndarray) -> np.ndarray:
-    x = np.clip(np.asarray(x, dtype=np.float32), 0.0, 1.0)
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def _image(img) -> np.ndarray | None:
@@ -64,7 +61,7 @@ def from_visual(visual, has_uv: bool) -> tuple[Material, np.ndarray | None]:
     kind = getattr(visual, "kind", None)
     if kind in ("vertex", "face") and hasattr(visual, "vertex_colors"):
         cols = np.asarray(visual.vertex_colors if kind == "vertex" else visual.face_colors, dtype=np.float32)
-        lin = srgb_to_linear(cols[:, :3] / 255.0)
+        lin = srgb_to_linear(cols[:, :3] / 255.0, np.float32)
         name = "vertex_color" if kind == "vertex" else "face_color"
         return Material("diffuse", color_attribute=name, notes=(f"{name}s (sRGB decoded)",)), lin
     mat = getattr(visual, "material", None)
@@ -76,10 +73,10 @@ def from_visual(visual, has_uv: bool) -> tuple[Material, np.ndarray | None]:
     if isinstance(mat, trimesh.visual.material.SimpleMaterial):
         kd = np.asarray(mat.diffuse if mat.diffuse is not None else [128, 128, 128, 255], dtype=np.float32)[:3] / 255.0
         tex = _image(getattr(mat, "image", None))
-        base = tuple(float(c) for c in srgb_to_linear(kd))
+        base = tuple(float(c) for c in srgb_to_linear(kd, np.float32))
         if tex is not None:
             base = (1.0, 1.0, 1.0)  # OBJ map_Kd replaces Kd (as most viewers do)
-            tex, base, note = _drop_if_no_uv(srgb_to_linear(tex[..., :3]), base, has_uv)
+            tex, base, note = _drop_if_no_uv(srgb_to_linear(tex[..., :3], np.float32), base, has_uv)
             notes += note
         return Material("diffuse", base_color=base, base_color_tex=tex, notes=tuple(notes)), None
     # PBRMaterial
@@ -90,7 +87,7 @@ def from_visual(visual, has_uv: bool) -> tuple[Material, np.ndarray | None]:
         base = tuple(float(c) for c in (b / 255.0 if np.asarray(bcf).dtype.kind in "ui" else b))
     bct = _image(mat.baseColorTexture)
     if bct is not None:
-        bct = srgb_to_linear(bct[..., :3])
+        bct = srgb_to_linear(bct[..., :3], np.float32)
         bct, base, note = _drop_if_no_uv(bct, base, has_uv)
         notes += note
     mrt = _image(mat.metallicRoughnessTexture)

@@ -33,6 +33,7 @@ from svrbench.bench.camera import Camera
 from svrbench.datasets.errors import InputError
 from svrbench.datasets.frames import frame_matrix, to_canonical
 from svrbench.datasets.meshio import triangle_areas, validate_arrays
+from svrbench.metrics.image import linear_to_srgb
 
 from . import lighting as _lighting
 from . import materials as _materials
@@ -44,11 +45,6 @@ MAX_IMAGE_SIDE = 2048
 MAX_SPP = 65536
 RADIANCE_CLAMP = 64.0
 SAMPLERS = ("independent", "multijitter")
-
-
-def linear_to_srgb(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -278,7 +274,7 @@ class RenderScene:
         rgb_lin = rgb_s = depth = normal = None
         if want_rgb:
             rgb_lin = np.clip(a[..., :3], 0.0, RADIANCE_CLAMP)
-            rgb_s = linear_to_srgb(rgb_lin)
+            rgb_s = linear_to_srgb(rgb_lin, np.float32)
         if want_aov:
             hit = alpha > 1e-6
             inv = np.where(hit, 1.0 / np.maximum(alpha, 1e-6), 0.0)[..., None]
