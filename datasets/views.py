@@ -37,9 +37,13 @@ def _open(path: Path):
 
 
 def read_image(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
-    """sRGB float32 (H,W,3) in [0,1] and alpha (H,W) float32 or None when the file has none."""
+    """sRGB float32 (H,W,3) in [0,1] and alpha (H,W) float32 or None when the file has none.
+    16-bit greyscale is scaled by 65535; a transparency chunk counts as alpha."""
     img = _open(Path(path))
-    has_alpha = img.mode in ("RGBA", "LA", "PA") or (img.mode == "P" and "transparency" in img.info)
+    if img.mode in ("I;16", "I;16B", "I"):
+        a = np.asarray(img, dtype=np.float32) / 65535.0
+        return np.repeat(a[..., None], 3, -1), None
+    has_alpha = img.mode in ("RGBA", "LA", "PA") or "transparency" in img.info
     if has_alpha:
         a = np.asarray(img.convert("RGBA"), dtype=np.float32) / 255.0
         return a[..., :3], a[..., 3]
@@ -47,10 +51,12 @@ def read_image(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
 
 
 def read_mask(path: str | Path) -> np.ndarray:
-    """Mask file -> (H,W) bool: alpha if it has one, else grey level > 0.5."""
+    """Mask file -> (H,W) bool: its alpha if it has a non-opaque one, else grey level > 0.5."""
     img = _open(Path(path))
     if img.mode in ("RGBA", "LA"):
-        return np.asarray(img.getchannel("A")) > 127
+        a = np.asarray(img.getchannel("A"))
+        if a.min() < 255:
+            return a > 127
     return np.asarray(img.convert("L")) > 127
 
 

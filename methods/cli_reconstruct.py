@@ -78,34 +78,21 @@ def render_view(gt_path: str, gt_frame: str, camera):
 
 
 def read_image(path: str, mask_path: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(rgb (H,W,3) float32 sRGB in [0,1] on white, mask (H,W) bool) from an RGB(A) image."""
-    from PIL import Image, UnidentifiedImageError
+    """(rgb (H,W,3) float32 sRGB in [0,1] on white, mask (H,W) bool) from an RGB(A) image and an
+    optional mask file, read as the dataset loaders read them."""
+    from svrbench.datasets.views import read_image as read_rgba
+    from svrbench.datasets.views import read_mask
 
-    def _open(p):
-        try:
-            with Image.open(p) as im:
-                im.load()
-                return im.copy()
-        except FileNotFoundError:
-            raise InputError(p, "file not found") from None
-        except (UnidentifiedImageError, OSError) as e:
-            raise InputError(p, f"cannot be read as an image ({e})") from None
-
-    im = _open(path)
-    has_alpha = im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info)
-    arr = np.asarray(im.convert("RGBA" if has_alpha else "RGB"), dtype=np.float32) / 255.0
-    rgb = arr[..., :3]
-    if has_alpha:
-        a = arr[..., 3:4]
-        rgb = rgb * a + (1.0 - a)
+    rgb, alpha = read_rgba(path)
+    if alpha is not None:
+        rgb = rgb * alpha[..., None] + (1.0 - alpha[..., None])
     if mask_path:
-        m = _open(mask_path)
-        mask = np.asarray(m.convert("L")) > 127
+        mask = read_mask(mask_path)
         if mask.shape != rgb.shape[:2]:
             raise InputError(mask_path, f"mask is {mask.shape[1]}x{mask.shape[0]} but the image is "
                              f"{rgb.shape[1]}x{rgb.shape[0]}")
-    elif has_alpha:
-        mask = arr[..., 3] > 0.5
+    elif alpha is not None:
+        mask = alpha > 0.5
     else:
         raise InputError(path, "image has no alpha channel; give --mask")
     return rgb.astype(np.float32), mask

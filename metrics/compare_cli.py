@@ -13,33 +13,11 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
-
-import numpy as np
 
 from svrbench.datasets.errors import InputError
+from svrbench.datasets.views import read_image, read_mask  # the project's one image/mask reader
 
 from . import image as im
-
-
-def read_image(path) -> tuple[np.ndarray, np.ndarray | None]:
-    """(H,W,3) float32 in [0,1] and (H,W) alpha or None. InputError naming the file if unreadable."""
-    from PIL import Image, UnidentifiedImageError
-
-    p = Path(path)
-    if not p.exists():
-        raise InputError(p, "file not found")
-    try:
-        with Image.open(p) as img:
-            img.load()
-            has_alpha = img.mode in ("RGBA", "LA", "PA") or "transparency" in img.info
-            if img.mode in ("I;16", "I;16B", "I"):  # 16-bit greyscale
-                a = np.asarray(img, dtype=np.float32) / 65535.0
-                return np.repeat(a[..., None], 3, -1), None
-            arr = np.asarray(img.convert("RGBA" if has_alpha else "RGB"), dtype=np.float32) / 255.0
-    except (UnidentifiedImageError, OSError, SyntaxError) as e:
-        raise InputError(p, f"cannot be read as an image ({type(e).__name__}: {e})") from None
-    return (arr[..., :3], arr[..., 3]) if has_alpha else (arr, None)
 
 
 def _learned(name: str, a, b):
@@ -73,10 +51,9 @@ def compare(path_a, path_b, mask_path=None, background: str = "white") -> dict:
     reasons: dict[str, str] = {}
     mask = None
     if mask_path is not None:
-        mr, ma = read_image(mask_path)
-        if mr.shape[:2] != ra.shape[:2]:
-            raise InputError(mask_path, f"mask size {mr.shape[1]}x{mr.shape[0]} differs from the images'")
-        mask = (ma if ma is not None and (ma < 1).any() else mr[..., 0]) > 0.5
+        mask = read_mask(mask_path)
+        if mask.shape != ra.shape[:2]:
+            raise InputError(mask_path, f"mask size {mask.shape[1]}x{mask.shape[0]} differs from the images'")
     out: dict = {}
     if mask is None:
         out["psnr"] = im.psnr(a, b)
