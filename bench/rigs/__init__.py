@@ -36,12 +36,12 @@ class Normalization:
     longest_side: float = 1.0
 
     def transform(self, lo, hi) -> tuple[float, np.ndarray]:
-        """(scale, centre) for an object with bounds lo, hi."""
-        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-        ext = float(np.max(hi - lo))
-        if ext <= 0:
-            raise InputError("normalize", "object has zero extent")
-        return self.longest_side / ext, 0.5 * (lo + hi)
+        """(scale, centre) for an object with bounds lo, hi (the protocols' bbox normalisation)."""
+        from svrbench.bench.normalize import normalization
+
+        sim = normalization(np.stack([np.asarray(lo, float), np.asarray(hi, float)]), "bbox", "longest_side",
+                            self.longest_side)
+        return sim.scale, sim.center
 
 
 @dataclass(frozen=True)
