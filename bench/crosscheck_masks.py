@@ -1,43 +1,36 @@
-"""Convention cross-check: mitsuba alpha (>= 0.5) vs the rasteriser's pixel-centre mask, same camera.
+"""Convention cross-check: mitsuba alpha vs the rasteriser's pixel-centre mask, same camera.
 
 For every synthetic object and every view of every rig (reference, one2345_24, syncdreamer_16, metta),
 the object normalised as the rig says (bench/render/rigcams.py moves the cameras; the same code path
 ``svrbench render --normalize`` uses), one mitsuba scene and one raster scene per object, sensors swapped.
-Mitsuba renders the alpha-only pass (no BSDF sampling) at ``SIZE``² with ``SPP`` spp of the
-``multijitter`` sampler: with the default independent sampler at 64 spp, Monte Carlo noise alone
-flips up to ~0.7 % of the pixels of a thin chair's silhouette (IoU 0.992); stratified samples bring
-that noise down so the check measures the convention (pixel footprint, orientation, fov, clipping).
+Mitsuba renders the alpha-only pass (no BSDF sampling) at ``SIZE``².
 
-Run: .venv/bin/python bench/crosscheck_masks.py [--size 256] [--spp 64] [--seed 0]
+Default (the check): the ``grid`` sampler at 1 spp, i.e. one ray through each pixel centre, so mitsuba's
+alpha is a pixel-centre mask, the rasteriser's convention; two independent implementations of the
+camera (mitsuba's perspective sensor from our c2w and fov vs pyrender's OpenGL projection) must then
+agree up to exact edge ties. ``--sampler multijitter|independent --spp N`` instead thresholds the
+*coverage* alpha at 0.5, a different quantity (coverage >= 0.5 and "centre inside" differ where an
+edge passes within a sample spacing of a pixel centre); kept for the record in BENCHMARKS.md.
+
+Run: .venv/bin/python bench/crosscheck_masks.py [--size 256] [--sampler grid --spp 1] [--seed 0]
 Prints the minimum IoU per rig and writes bench/results/crosscheck.md.
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import time
 from pathlib import Path
 
 RIGS = ("reference", "one2345_24", "syncdreamer_16", "metta")
 SIZE = 256
-SPP = 64
-SAMPLER = "multijitter"
+SPP = 1
+SAMPLER = "grid"
 
 
-def subset_views(item_id: str, rig: str, n: int, k: int = 2) -> list[int]:
-    """A deterministic subset of ``k`` of a rig's ``n`` view indices for one object (all when n <= k)."""
-    if n <= k:
-        return list(range(n))
-    h = int.from_bytes(hashlib.sha256(f"{item_id}/{rig}".encode()).digest()[:8], "little")
-    step = n // k
-    return [(h + i * step) % n for i in range(k)]
-
-
-def object_ious(item, rigs=RIGS, size: int = SIZE, spp: int = SPP, views=None, seed: int = 0,
+def object_ious(item, rigs=RIGS, size: int = SIZE, spp: int = SPP, seed: int = 0,
                 sampler: str = SAMPLER) -> list[tuple]:
-    """[(rig, view index, IoU, raster mask pixels)] for one dataset Item. ``views(item_id, rig, n)``
-    picks view indices (default: all)."""
+    """[(rig, view index, IoU, raster mask pixels)] for every view of every rig, for one dataset Item."""
     import numpy as np
 
     from svrbench.bench.raster import RasterScene
@@ -50,8 +43,7 @@ def object_ious(item, rigs=RIGS, size: int = SIZE, spp: int = SPP, views=None, s
     rows = []
     for rig in rigs:
         cams, _ = rig_cameras(rig, scene.bounds, size=size, reference_camera=item.camera, seed=seed)
-        idx = range(len(cams)) if views is None else views(item.id, rig, len(cams))
-        for i in idx:
+        for i in range(len(cams)):
             alpha = scene.render(cams[i], spp=spp, outputs=("alpha",), seed=i).alpha
             mask = raster.render(cams[i], outputs=("mask",)).mask
             rows.append((rig, int(i), mask_iou(alpha >= 0.5, mask), int(np.count_nonzero(mask))))
@@ -67,7 +59,7 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=SIZE)
     ap.add_argument("--spp", type=int, default=SPP)
     ap.add_argument("--seed", type=int, default=0, help="dataset seed (and the metta rig's seed)")
-    ap.add_argument("--sampler", default=SAMPLER, choices=("multijitter", "independent"))
+    ap.add_argument("--sampler", default=SAMPLER, choices=("grid", "multijitter", "independent"))
     ap.add_argument("--out", default=str(Path(__file__).with_name("results") / "crosscheck.md"))
     a = ap.parse_args()
     ds = load_synthetic(a.seed)
@@ -76,7 +68,9 @@ def main() -> None:
     for it in ds.items():
         rows += [(it.id, *r) for r in object_ious(it, size=a.size, spp=a.spp, seed=a.seed, sampler=a.sampler)]
     dt = time.perf_counter() - t0
-    lines = ["# Mask convention cross-check: mitsuba alpha >= 0.5 vs rasterised pixel-centre mask", "",
+    what = "pixel-centre alpha (1 ray per pixel centre)" if a.sampler == "grid" and a.spp == 1 else \
+        f"coverage alpha >= 0.5 ({a.spp} spp, sampler `{a.sampler}`)"
+    lines = [f"# Mask convention cross-check: mitsuba {what} vs rasterised pixel-centre mask", "",
              f"Command: `.venv/bin/python bench/crosscheck_masks.py --size {a.size} --spp {a.spp} --seed {a.seed} "
              f"--sampler {a.sampler}`",
              f"Machine: {platform.machine()} CPU (2 cores, shared with other jobs); {len(rows)} views, {dt:.0f} s.",

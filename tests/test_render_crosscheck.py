@@ -1,4 +1,4 @@
-"""Mitsuba alpha (coverage >= 0.5) and the rasteriser's pixel-centre mask agree for the same camera."""
+"""Mitsuba alpha and the rasteriser's pixel-centre mask agree for the same camera."""
 
 from __future__ import annotations
 
@@ -41,33 +41,54 @@ def synthetic_items(tmp_path_factory):
     return synthetic.load_synthetic(0, cache).items()
 
 
-def test_mitsuba_alpha_matches_raster_mask_every_synthetic_object_and_rig(synthetic_items):
-    """Every object x every rig (reference + 2 deterministic views of each other rig; the full product
-    is bench/crosscheck_masks.py), each object normalised as its rig says: IoU >= 0.99 everywhere."""
-    xc = pytest.importorskip("svrbench.bench.crosscheck_masks")
+def _raster_or_skip():
     try:
         raster.RasterScene.from_arrays(np.eye(3), np.array([[0, 1, 2]])).render(Camera(0, 0, 3, width=8, height=8), ("mask",))
     except Exception as e:  # no GL context on this machine
         pytest.skip(f"rasteriser unavailable: {type(e).__name__}: {e}")
+
+
+def test_mitsuba_alpha_matches_raster_mask_every_synthetic_object_and_rig(synthetic_items):
+    """Every synthetic object x every view of every rig (1653 views at 256^2), each object normalised as
+    its rig says; mitsuba's pixel-centre alpha (grid sampler, 1 spp) vs the raster mask: IoU >= 0.99."""
+    from svrbench.bench import crosscheck_masks as xc
+
+    _raster_or_skip()
     assert len(synthetic_items) == 29
-    worst = {}
+    worst, n = {}, 0
     for it in synthetic_items:
-        for rig, i, iou, px in xc.object_ious(it, views=xc.subset_views):
+        for rig, i, iou, px in xc.object_ious(it):
+            n += 1
             assert px > 200, (it.id, rig, i)  # the object is in view
             if iou < worst.get(rig, (2.0,))[0]:
                 worst[rig] = (iou, it.id, i)
+    assert n == 29 * (1 + 24 + 16 + 16)
     assert set(worst) == set(xc.RIGS)
     bad = {r: w for r, w in worst.items() if w[0] < 0.99}
     assert not bad, bad
 
 
-def test_crosscheck_detects_a_one_pixel_shift(synthetic_items):
-    """The check can fail: the same mitsuba mask shifted by one pixel falls well below the threshold."""
+def test_grid_sampler_alpha_is_a_binary_pixel_centre_mask(synthetic_items):
+    """At 1 spp the grid sampler's alpha is exactly 0 or 1 (one ray per pixel, none jittered)."""
     from svrbench.bench.render.scene import RenderScene
 
+    it = synthetic_items[0]
+    a = RenderScene.from_file(it.gt_path, sampler="grid").render(it.camera.resized(64), spp=1, outputs=("alpha",)).alpha
+    assert set(np.unique(a).tolist()) == {0.0, 1.0}
+
+
+def test_crosscheck_detects_sub_pixel_offsets(synthetic_items):
+    """The check can fail: a one-pixel shift, and a quarter-pixel offset of the pixel centres (the raster
+    mask sampled at (i + 0.75, j + 0.75) from a 2x render), both fall below the threshold."""
+    from svrbench.bench.render.scene import RenderScene
+
+    _raster_or_skip()
     it = next(i for i in synthetic_items if i.category == "chair")
     cam = it.camera.resized(128)
-    alpha = RenderScene.from_file(it.gt_path, sampler="multijitter").render(cam, spp=16, outputs=("alpha",)).alpha
-    mask = raster.RasterScene.from_file(it.gt_path).render(cam, outputs=("mask",)).mask
-    assert mask_iou(alpha >= 0.5, mask) > 0.95
-    assert mask_iou(np.roll(alpha >= 0.5, 1, axis=1), mask) < 0.9
+    alpha = RenderScene.from_file(it.gt_path, sampler="grid").render(cam, spp=1, outputs=("alpha",)).alpha >= 0.5
+    rs = raster.RasterScene.from_file(it.gt_path)
+    mask = rs.render(cam, outputs=("mask",)).mask
+    assert mask_iou(alpha, mask) >= 0.99
+    assert mask_iou(np.roll(alpha, 1, axis=1), mask) < 0.9
+    quarter = rs.render(cam.resized(256), outputs=("mask",)).mask[1::2, 1::2]
+    assert mask_iou(alpha, quarter) < 0.99

@@ -16,8 +16,10 @@ Outputs (:class:`RenderOutput`), all (H,W[,3]) float32, row 0 = top, column 0 = 
 Integrators: ``path`` (max_depth 6) for principled materials; ``path`` max_depth 3 (direct light + one
 bounce) when every part is diffuse-only; depth/normal come from an ``aov`` integrator around it; a pass
 without ``rgb`` uses a cheap inner integrator (no BSDF sampling) only to get alpha. Film: box filter.
-Sampler: ``independent`` (default); ``multijitter`` (stratified, spp must be a perfect square) is
-offered for coverage checks, where it estimates alpha with far less noise at the same spp.
+Sampler: ``independent`` (default); ``multijitter`` (jittered strata, spp a perfect square) estimates
+coverage alpha with far less noise at the same spp; ``grid`` (mitsuba ``stratified`` without jitter,
+spp a perfect square) puts the samples on a regular grid, so at 1 spp the one ray per pixel goes
+through the pixel centre and alpha is exactly the rasteriser's pixel-centre mask (bench/raster.py).
 Limits: image sides 1..``MAX_IMAGE_SIDE`` (2048) px; spp 1..65536; the camera must lie outside the
 scene's bounding box (else InputError).
 """
@@ -44,7 +46,9 @@ DEFAULT_SPP = 32  # from bench_render.py (b): ~36.5-37 dB vs 1024 spp at 256^2, 
 MAX_IMAGE_SIDE = 2048
 MAX_SPP = 65536
 RADIANCE_CLAMP = 64.0
-SAMPLERS = ("independent", "multijitter")
+SAMPLERS = ("independent", "multijitter", "grid")
+_SAMPLER_DICTS = {"independent": {"type": "independent"}, "multijitter": {"type": "multijitter"},
+                  "grid": {"type": "stratified", "jitter": False}}
 
 
 @dataclass(frozen=True)
@@ -208,7 +212,7 @@ class RenderScene:
         if key not in self._sensors:
             self._sensors[key] = mi.load_dict({
                 "type": "perspective", "fov": key[2], "fov_axis": "y", "near_clip": self._clip[0],
-                "far_clip": self._clip[1], "sampler": {"type": self.sampler},
+                "far_clip": self._clip[1], "sampler": _SAMPLER_DICTS[self.sampler],
                 "film": {"type": "hdrfilm", "width": key[0], "height": key[1], "rfilter": {"type": "box"},
                          "pixel_format": "rgba"}})
         sensor = self._sensors[key]
@@ -257,8 +261,8 @@ class RenderScene:
         spp = DEFAULT_SPP if spp is None else int(spp)
         if not 1 <= spp <= MAX_SPP:
             raise InputError("spp", f"samples per pixel must be in 1..{MAX_SPP}, got {spp}")
-        if self.sampler == "multijitter" and round(spp ** 0.5) ** 2 != spp:
-            raise InputError("spp", f"the multijitter sampler needs a square number of samples per pixel, got {spp}")
+        if self.sampler != "independent" and round(spp ** 0.5) ** 2 != spp:
+            raise InputError("spp", f"the {self.sampler} sampler needs a square number of samples per pixel, got {spp}")
         self.check_camera(camera)
         w, h = int(camera.width), int(camera.height)
         spp_pass = 0  # mitsuba splits large renders into passes itself
