@@ -4,8 +4,10 @@
     vs the scene reloaded for every view; ratio of total times.
 (b) Error against run time: PSNR (sRGB composited on white) of n-spp renders vs a 1024-spp reference,
     n = 1, 2, 4, ..., 256, with the time per frame.
+(c) The dispatch guard (scene._keep_two_shape_instances) on vs off: the same 24 views in two fresh
+    processes, time per view and the largest pixel difference between the two image sets.
 
-Run: .venv/bin/python bench/bench_render.py [--data ../shared/data] [--object ID] [--only-a]
+Run: .venv/bin/python bench/bench_render.py [--data ../shared/data] [--object ID] [--only-a] [--only-c]
 """
 
 from __future__ import annotations
@@ -27,27 +29,34 @@ def rig_cameras(scene: RenderScene, size: int) -> list[Camera]:
     return _rc("one2345_24", scene.bounds, size=size)[0]
 
 
-def bench_reuse(mesh: Path, size=256, spp=16, outputs=("rgb", "alpha")) -> dict:
-    t0 = time.perf_counter()
-    scene = RenderScene.from_file(mesh)
+def bench_reuse(mesh: Path, size=256, spp=16, outputs=("rgb", "alpha"), sampler="independent", repeats=3) -> dict:
+    """Medians over ``repeats`` interleaved rounds of: built once (build + 24 renders) and reloaded per view."""
+    import statistics
+
+    def load():
+        return RenderScene.from_file(mesh, sampler=sampler)
+
+    scene = load()
     cams = rig_cameras(scene, size)
-    build = time.perf_counter() - t0
     scene.render(cams[0], spp=spp, outputs=outputs)  # warm-up (kernel compilation, shared by both cases)
-    t0 = time.perf_counter()
-    scene = RenderScene.from_file(mesh)
-    for i, cam in enumerate(cams):
-        scene.render(cam, spp=spp, seed=i, outputs=outputs)
-    once = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for i, cam in enumerate(cams):  # honest baseline: read the file, build the scene, render
-        RenderScene.from_file(mesh).render(cam, spp=spp, seed=i, outputs=outputs)
-    reload = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for i in range(len(cams)):
-        RenderScene.from_file(mesh)
-    build_only = time.perf_counter() - t0
-    return {"variant": scene.variant, "build_s": build, "once_s": once, "reload_s": reload, "ratio": reload / once,
-            "build_only_s": build_only}
+    once, reload, build_only = [], [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        scene = load()
+        for i, cam in enumerate(cams):
+            scene.render(cam, spp=spp, seed=i, outputs=outputs)
+        once.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for i, cam in enumerate(cams):  # honest baseline: read the file, build the scene, render
+            load().render(cam, spp=spp, seed=i, outputs=outputs)
+        reload.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for _ in cams:
+            load()
+        build_only.append(time.perf_counter() - t0)
+    med = statistics.median
+    return {"variant": scene.variant, "once_s": med(once), "reload_s": med(reload), "ratio": med(reload) / med(once),
+            "build_only_s": med(build_only)}
 
 
 def bench_spp(mesh: Path, size=256, ref_spp=1024, max_spp=256) -> tuple[str, list[tuple[int, float, float]]]:
@@ -68,7 +77,48 @@ def bench_spp(mesh: Path, size=256, ref_spp=1024, max_spp=256) -> tuple[str, lis
     return r.integrator, rows
 
 
+def guard_worker(mesh: str, guard: str, out: str, size=256, spp=16) -> None:
+    """(c) in a fresh process: render the 24 views with the dispatch guard on or off; save images + time."""
+    import numpy as np
+
+    from svrbench.bench.render import scene as S
+
+    if guard == "off":
+        S._keep_two_shape_instances = lambda mi: None
+    sc = RenderScene.from_file(mesh)
+    cams = rig_cameras(sc, size)
+    sc.render(cams[0], spp=spp)  # warm-up
+    t0 = time.perf_counter()
+    imgs = [sc.render(c, spp=spp, seed=i).rgb_linear for i, c in enumerate(cams)]
+    np.savez(out, imgs=np.stack(imgs), seconds=time.perf_counter() - t0)
+
+
+def bench_guard(mesh: Path, repeats: int = 3) -> dict:
+    import subprocess
+    import sys
+    import tempfile
+
+    import numpy as np
+
+    res = {"on": [], "off": []}
+    with tempfile.TemporaryDirectory() as d:
+        for r in range(repeats):  # interleaved, so load changes hit both
+            for g in ("off", "on"):
+                out = f"{d}/{g}{r}.npz"
+                subprocess.run([sys.executable, __file__, "--guard-worker", g, str(mesh), out], check=True)
+                z = np.load(out)
+                res[g].append((float(z["seconds"]), z["imgs"]))
+    diff = max(float(np.abs(a[1] - b[1]).max()) for a, b in zip(res["on"], res["off"]))
+    med = {g: float(np.median([t for t, _ in v])) for g, v in res.items()}
+    return {"on_s": med["on"], "off_s": med["off"], "ratio": med["off"] / med["on"], "max_abs_diff": diff}
+
+
 def main():
+    import sys
+
+    if len(sys.argv) == 5 and sys.argv[1] == "--guard-worker":
+        guard_worker(sys.argv[3], sys.argv[2], sys.argv[4])
+        return
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(Path(__file__).resolve().parents[2] / "shared" / "data"))
     ap.add_argument("--object", default="chair_00", help="synthetic object id for (a) (synthetic set, seed 0)")
@@ -81,14 +131,19 @@ def main():
     spot = data / "classic" / "spot" / "spot.obj"
     stool = data / "furniture" / "painted_wooden_stool" / "painted_wooden_stool_1k.gltf"
     print(f"machine: {platform.machine()} {platform.processor() or ''}, python {platform.python_version()}")
-    for label, kw in (("rgb+alpha, 16 spp", {}), ("alpha+depth AOV-only, 4 spp", {"spp": 4, "outputs": ("alpha", "depth")})):
+    if "--only-c" in sys.argv:
+        return bench_guard_report(Path(synth.gt_path), a.object)
+    passes = (("rgb+alpha, 16 spp", {}), ("alpha+depth AOV-only, 4 spp", {"spp": 4, "outputs": ("alpha", "depth")}),
+              ("pixel-centre alpha (grid, 1 spp; the mask cross-check)", {"spp": 1, "outputs": ("alpha",), "sampler": "grid"}))
+    for label, kw in passes:
         r = bench_reuse(Path(synth.gt_path), **kw)
         print(f"(a) one2345_24 rig, 24 views 256^2 {label}, synthetic {a.object}, variant {r['variant']}")
         print(f"    scene built once: {r['once_s']:.2f} s total ({1000 * r['once_s'] / 24:.0f} ms/view)")
         print(f"    reloaded per view: {r['reload_s']:.2f} s total ({1000 * r['reload_s'] / 24:.0f} ms/view)")
         print(f"    ratio reload / once: {r['ratio']:.2f}x (scene builds alone: {1000 * r['build_only_s'] / 24:.1f} ms each)")
-    if "--only-a" in __import__("sys").argv:
+    if "--only-a" in sys.argv:
         return
+    bench_guard_report(Path(synth.gt_path), a.object)
     for name, mesh in (("spot.obj (diffuse, textured)", spot), ("painted_wooden_stool (glTF PBR, 3 textures)", stool)):
         if not mesh.exists():
             continue
@@ -97,6 +152,13 @@ def main():
         print("    spp | PSNR dB | s/frame")
         for n, p, dt in rows:
             print(f"    {n:4d} | {p:7.2f} | {dt:.3f}")
+
+
+def bench_guard_report(mesh: Path, name: str) -> None:
+    g = bench_guard(mesh)
+    print(f"(c) dispatch guard, one2345_24 rig, 24 views 256^2 rgb+alpha 16 spp, synthetic {name}, medians of 3 processes each")
+    print(f"    guard off: {1000 * g['off_s'] / 24:.1f} ms/view; on: {1000 * g['on_s'] / 24:.1f} ms/view; "
+          f"ratio {g['ratio']:.2f}x; max |image difference| {g['max_abs_diff']:.3g}")
 
 
 if __name__ == "__main__":

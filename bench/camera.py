@@ -24,6 +24,7 @@ import numpy as np
 from svrbench.datasets.errors import InputError
 
 _CV_FROM_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+REFERENCE_FILL = 0.85  # fit_camera: the object's widest projection spans this fraction of the image
 
 
 @dataclass(frozen=True)
@@ -161,3 +162,22 @@ class Camera:
             if isinstance(e, InputError):
                 raise InputError(where, e.problem) from None
             raise InputError(where, f"bad camera value: {e}") from None
+
+
+def fit_camera(vertices: np.ndarray, elevation: float, azimuth: float, fov_deg: float = 49.1, width: int = 256,
+               height: int | None = None, fill: float = REFERENCE_FILL) -> "Camera":
+    """Camera at (elevation, azimuth) looking at the bbox centre of ``vertices`` (V,3, canonical
+    frame), at the smallest radius where every vertex projects within ``fill`` of the image (the
+    fraction of the half-width and half-height from the centre). The one default framing rule."""
+    v = np.asarray(vertices, dtype=np.float64)
+    height = width if height is None else height
+    target = 0.5 * (v.min(0) + v.max(0))
+    probe = Camera(elevation, azimuth, 1.0, fov_deg, width, height, tuple(float(t) for t in target))
+    c2w = probe.c2w_opengl()
+    p = v - target
+    a, b, c = p @ c2w[:3, 0], p @ c2w[:3, 1], p @ c2w[:3, 2]  # right, up, back
+    ty = fill * math.tan(math.radians(fov_deg) / 2)
+    tx = fill * math.tan(math.radians(probe.fov_x_deg) / 2)
+    radius = float(np.max(np.maximum(np.abs(a) / tx, np.abs(b) / ty) + c))
+    radius = max(radius, 1e-6)
+    return Camera(elevation, azimuth, round(radius, 6), fov_deg, width, height, probe.target)

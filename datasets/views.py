@@ -9,18 +9,16 @@ its colour is composited on the white background; an RGB image without a mask ge
 from __future__ import annotations
 
 import hashlib
-import math
 from pathlib import Path
 
 import numpy as np
 
-from svrbench.bench.camera import Camera
+from svrbench.bench.camera import REFERENCE_FILL, Camera, fit_camera
 
 from .errors import InputError
 from .item import Item, View
 
 REFERENCE_ELEVATION = (5.0, 40.0)  # degrees, seeded reference cameras
-REFERENCE_FILL = 0.85  # the object's widest projection spans this fraction of the image
 
 
 def _open(path: Path):
@@ -91,24 +89,6 @@ def write_view(view: View, rgb_path: str | Path, mask_path: str | Path) -> None:
 
 
 # --- reference cameras -----------------------------------------------------------------------------
-def fit_camera(vertices: np.ndarray, elevation: float, azimuth: float, fov_deg: float = 49.1, width: int = 256,
-               height: int | None = None, fill: float = REFERENCE_FILL) -> Camera:
-    """Camera at (elevation, azimuth) looking at the bbox centre of ``vertices`` (V,3, canonical
-    frame), at the smallest radius where every vertex projects within ``fill`` of the image."""
-    v = np.asarray(vertices, dtype=np.float64)
-    height = width if height is None else height
-    target = 0.5 * (v.min(0) + v.max(0))
-    probe = Camera(elevation, azimuth, 1.0, fov_deg, width, height, tuple(float(t) for t in target))
-    c2w = probe.c2w_opengl()
-    p = v - target
-    a, b, c = p @ c2w[:3, 0], p @ c2w[:3, 1], p @ c2w[:3, 2]  # right, up, back
-    ty = fill * math.tan(math.radians(fov_deg) / 2)
-    tx = fill * math.tan(math.radians(probe.fov_x_deg) / 2)
-    radius = float(np.max(np.maximum(np.abs(a) / tx, np.abs(b) / ty) + c))
-    radius = max(radius, 1e-6)
-    return Camera(elevation, azimuth, round(radius, 6), fov_deg, width, height, probe.target)
-
-
 def stable_seed(key: str, seed: int) -> np.random.Generator:
     """A generator seeded by (``seed``, sha256 of ``key``), the same on every machine and run."""
     h = int.from_bytes(hashlib.sha256(key.encode()).digest()[:8], "little")

@@ -21,9 +21,10 @@ in ``DIR/work``.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import argparse
 import json
-import math
 import shutil
 from pathlib import Path
 
@@ -54,15 +55,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def fitted_camera(vertices: np.ndarray, elevation: float, azimuth: float, radius: float | None = None,
                   fov_deg: float = 49.1, size: int = 256):
-    """Camera looking at the bbox centre; default radius ``r / sin(fov/2) * 1.1`` (r = bounding sphere)."""
-    from svrbench.bench.camera import Camera
+    """Camera looking at the bbox centre; ``radius`` None: fitted by ``bench.camera.fit_camera``."""
+    from svrbench.bench.camera import fit_camera
 
-    centre = 0.5 * (vertices.min(0) + vertices.max(0))
-    if radius is None:
-        r = float(np.linalg.norm(vertices - centre, axis=1).max())
-        radius = 1.1 * r / math.sin(math.radians(fov_deg) / 2)
-    return Camera(elevation, azimuth, float(radius), fov_deg=fov_deg, width=size, height=size,
-                  target=tuple(float(c) for c in centre))
+    cam = fit_camera(vertices, elevation, azimuth, fov_deg, size, size)
+    return cam if radius is None else replace(cam, radius=float(radius))
 
 
 def render_view(gt_path: str, gt_frame: str, camera):

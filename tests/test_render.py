@@ -240,3 +240,28 @@ def test_textured_real_mesh(shared_data):
     r = s.render(Camera(20.0, 90.0, 2.5, width=48, height=48), spp=8, outputs=("rgb", "alpha"))
     obj = r.rgb_srgb[r.alpha > 0.99]
     assert r.nan_count == 0 and obj.std(0).mean() > 0.05  # the texture's black patches show
+
+
+def test_dispatch_guard_changes_no_pixel(tmp_path):
+    """The unreferenced guard mesh (scene._keep_two_shape_instances) is in no scene, and a render with it
+    equals, bit for bit, a render without it (each in a fresh process, where the guard is global)."""
+    import subprocess
+    import sys
+
+    from svrbench.bench.render import scene as S
+
+    mesh = _sphere_file(tmp_path)
+    sc = RenderScene.from_file(mesh)
+    if sc.variant.startswith("scalar"):
+        pytest.skip("the guard only applies to JIT variants")
+    assert len(sc.scene.shapes()) == len(sc.parts) == 1
+    assert S._DISPATCH_GUARDS[sc.variant] is not None
+    outs = {}
+    for g in ("on", "off"):
+        out = tmp_path / f"{g}.npz"
+        subprocess.run([sys.executable, "-c", "import sys; from svrbench.bench.bench_render import guard_worker; "
+                        "guard_worker(sys.argv[1], sys.argv[2], sys.argv[3], size=48, spp=4)", str(mesh), g, str(out)],
+                       check=True, timeout=300)
+        outs[g] = np.load(out)["imgs"]
+    assert outs["on"].shape == (24, 48, 48, 3) and outs["on"].max() > 0.05
+    assert np.array_equal(outs["on"], outs["off"])

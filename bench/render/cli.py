@@ -11,21 +11,19 @@ elevation 20, azimuth 0, looking at the bbox centre from a radius that fits the 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
-from svrbench.bench.camera import Camera
+from svrbench.bench.camera import Camera, fit_camera
 from svrbench.datasets.errors import InputError
 
 
 def default_reference_camera(bounds: np.ndarray, fov_deg: float = 49.1, size: int = 256) -> Camera:
-    """Elevation 20, azimuth 0, the bounding sphere (about the bbox centre) filling the view with a 5 % margin."""
+    """Elevation 20, azimuth 0, framed by ``bench.camera.fit_camera`` on the 8 corners of ``bounds`` (2,3)."""
     lo, hi = np.asarray(bounds, float)
-    c, r = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
-    dist = 1.05 * max(r, 1e-9) / math.sin(math.radians(fov_deg) / 2)
-    return Camera(20.0, 0.0, dist, fov_deg=fov_deg, width=size, height=size, target=tuple(float(x) for x in c))
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    return fit_camera(corners, 20.0, 0.0, fov_deg, size, size)
 
 
 def _write_png(path: Path, rgb_srgb: np.ndarray, alpha: np.ndarray) -> None:

@@ -51,6 +51,22 @@ _SAMPLER_DICTS = {"independent": {"type": "independent"}, "multijitter": {"type"
                   "grid": {"type": "stratified", "jitter": False}}
 
 
+_DISPATCH_GUARDS: dict = {}
+
+
+def _keep_two_shape_instances(mi) -> None:
+    """Keep one unreferenced 1-triangle mesh alive per JIT variant (it is in no scene, so no image changes).
+
+    Dr.Jit devirtualises a call whose class has a single registered instance, and then evaluates
+    ``Shape::compute_surface_interaction`` for every SIMD lane, including the lanes whose rays missed;
+    with two or more instances it dispatches per instance and skips packets with no hit. For a scene
+    of one mesh this makes a 256^2, 16-spp frame ~1.6x faster (bench/bench_render.py, part (c)), with
+    a bit-identical image (tests/test_render.py)."""
+    v = mi.variant()
+    if not v.startswith("scalar") and v not in _DISPATCH_GUARDS:
+        _DISPATCH_GUARDS[v] = mi.Mesh("svrbench-dispatch-guard", 3, 1)
+
+
 @dataclass(frozen=True)
 class RenderOutput:
     """One view. Arrays are None for outputs not asked for. ``variant`` is the mitsuba variant used."""
@@ -157,6 +173,7 @@ class RenderScene:
         self.sampler = sampler
         self.mi = set_variant()
         self.variant = self.mi.variant()
+        _keep_two_shape_instances(self.mi)
         self.parts, self.notes, self.lighting, self.where = parts, list(notes), lighting, where
         self.normalization = normalization  # (scale, centre): x_canonical_used = scale * (x - centre)
         allv = np.concatenate([p.vertices for p in parts])
