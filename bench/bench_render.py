@@ -23,6 +23,24 @@ from svrbench.bench.rigs import rig_spec
 from svrbench.metrics.image import composite, psnr
 
 
+_LINES: list[str] = []
+RESULTS = Path(__file__).with_name("results") / "render.md"
+
+
+def out(line: str) -> None:
+    """Print a result line and keep it for bench/results/render.md."""
+    print(line, flush=True)
+    _LINES.append(line)
+
+
+def write_results() -> None:
+    import sys
+
+    cmd = " ".join([".venv/bin/python bench/bench_render.py", *sys.argv[1:]])
+    RESULTS.write_text("# Renderer benchmarks (raw output; discussion in BENCHMARKS.md)\n\nCommand: `" + cmd
+                       + "`\n\n```\n" + "\n".join(_LINES) + "\n```\n")
+
+
 def rig_cameras(scene: RenderScene, size: int) -> list[Camera]:
     from svrbench.bench.render.rigcams import rig_cameras as _rc
 
@@ -69,10 +87,12 @@ def bench_spp(mesh: Path, size=256, ref_spp=1024, max_spp=256) -> tuple[str, lis
     rows = []
     n = 1
     while n <= max_spp:
-        t0 = time.perf_counter()
-        r = scene.render(cam, spp=n, seed=7)
-        dt = time.perf_counter() - t0
-        rows.append((n, psnr(composite(r.rgb_srgb, r.alpha), ref_img), dt))
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            r = scene.render(cam, spp=n, seed=7)
+            times.append(time.perf_counter() - t0)
+        rows.append((n, psnr(composite(r.rgb_srgb, r.alpha), ref_img), sorted(times)[1]))
         n *= 2
     return r.integrator, rows
 
@@ -130,34 +150,40 @@ def main():
     synth = {i.id: i for i in load_synthetic(0).items()}[a.object]
     spot = data / "classic" / "spot" / "spot.obj"
     stool = data / "furniture" / "painted_wooden_stool" / "painted_wooden_stool_1k.gltf"
-    print(f"machine: {platform.machine()} {platform.processor() or ''}, python {platform.python_version()}")
+    out(f"machine: {platform.machine()} {platform.processor() or ''}, python {platform.python_version()}")
     if "--only-c" in sys.argv:
-        return bench_guard_report(Path(synth.gt_path), a.object)
+        bench_guard_report(Path(synth.gt_path), a.object)
+        return write_results()
     passes = (("rgb+alpha, 16 spp", {}), ("alpha+depth AOV-only, 4 spp", {"spp": 4, "outputs": ("alpha", "depth")}),
               ("pixel-centre alpha (grid, 1 spp; the mask cross-check)", {"spp": 1, "outputs": ("alpha",), "sampler": "grid"}))
     for label, kw in passes:
         r = bench_reuse(Path(synth.gt_path), **kw)
-        print(f"(a) one2345_24 rig, 24 views 256^2 {label}, synthetic {a.object}, variant {r['variant']}")
-        print(f"    scene built once: {r['once_s']:.2f} s total ({1000 * r['once_s'] / 24:.0f} ms/view)")
-        print(f"    reloaded per view: {r['reload_s']:.2f} s total ({1000 * r['reload_s'] / 24:.0f} ms/view)")
-        print(f"    ratio reload / once: {r['ratio']:.2f}x (scene builds alone: {1000 * r['build_only_s'] / 24:.1f} ms each)")
+        out(f"(a) one2345_24 rig, 24 views 256^2 {label}, synthetic {a.object}, variant {r['variant']}")
+        out(f"    scene built once: {r['once_s']:.2f} s total ({1000 * r['once_s'] / 24:.0f} ms/view)")
+        out(f"    reloaded per view: {r['reload_s']:.2f} s total ({1000 * r['reload_s'] / 24:.0f} ms/view)")
+        out(f"    ratio reload / once: {r['ratio']:.2f}x (scene builds alone: {1000 * r['build_only_s'] / 24:.1f} ms each)")
     if "--only-a" in sys.argv:
-        return
+        return write_results()
     bench_guard_report(Path(synth.gt_path), a.object)
     for name, mesh in (("spot.obj (diffuse, textured)", spot), ("painted_wooden_stool (glTF PBR, 3 textures)", stool)):
         if not mesh.exists():
             continue
         integ, rows = bench_spp(mesh)
-        print(f"(b) {name}: {integ}; PSNR vs 1024 spp, 256^2")
-        print("    spp | PSNR dB | s/frame")
+        out(f"(b) {name}: {integ}; PSNR vs 1024 spp, 256^2")
+        out("    spp | PSNR dB | s/frame")
         for n, p, dt in rows:
-            print(f"    {n:4d} | {p:7.2f} | {dt:.3f}")
+            out(f"    {n:4d} | {p:7.2f} | {dt:.3f}")
+    if spot.exists():
+        r = bench_reuse(spot)
+        out(f"(a') the same on spot.obj (5.8k faces, 1k texture), rgb+alpha 16 spp: once {1000 * r['once_s'] / 24:.0f} ms/view, "
+            f"reloaded {1000 * r['reload_s'] / 24:.0f} ms/view, ratio {r['ratio']:.2f}x")
+    write_results()
 
 
 def bench_guard_report(mesh: Path, name: str) -> None:
     g = bench_guard(mesh)
-    print(f"(c) dispatch guard, one2345_24 rig, 24 views 256^2 rgb+alpha 16 spp, synthetic {name}, medians of 3 processes each")
-    print(f"    guard off: {1000 * g['off_s'] / 24:.1f} ms/view; on: {1000 * g['on_s'] / 24:.1f} ms/view; "
+    out(f"(c) dispatch guard, one2345_24 rig, 24 views 256^2 rgb+alpha 16 spp, synthetic {name}, medians of 3 processes each")
+    out(f"    guard off: {1000 * g['off_s'] / 24:.1f} ms/view; on: {1000 * g['on_s'] / 24:.1f} ms/view; "
           f"ratio {g['ratio']:.2f}x; max |image difference| {g['max_abs_diff']:.3g}")
 
 

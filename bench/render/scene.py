@@ -42,7 +42,7 @@ from . import materials as _materials
 from .variant import set_variant
 
 OUTPUTS = ("rgb", "alpha", "depth", "normal")
-DEFAULT_SPP = 32  # from bench_render.py (b): ~36.5-37 dB vs 1024 spp at 256^2, 0.65-0.8 s/frame
+DEFAULT_SPP = 32  # from bench_render.py (b): ~36.5-37 dB vs 1024 spp at 256^2, ~0.1-0.13 s/frame
 MAX_IMAGE_SIDE = 2048
 MAX_SPP = 65536
 RADIANCE_CLAMP = 64.0
