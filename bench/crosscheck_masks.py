@@ -5,14 +5,14 @@ the object normalised as the rig says (bench/render/rigcams.py moves the cameras
 ``svrbench render --normalize`` uses), one mitsuba scene and one raster scene per object, sensors swapped.
 Mitsuba renders the alpha-only pass (no BSDF sampling) at ``SIZE``².
 
-Default (the check): the ``grid`` sampler at 1 spp, i.e. one ray through each pixel centre, so mitsuba's
-alpha is a pixel-centre mask, the rasteriser's convention; two independent implementations of the
-camera (mitsuba's perspective sensor from our c2w and fov vs pyrender's OpenGL projection) must then
-agree up to exact edge ties. ``--sampler multijitter|independent --spp N`` instead thresholds the
-*coverage* alpha at 0.5, a different quantity (coverage >= 0.5 and "centre inside" differ where an
-edge passes within a sample spacing of a pixel centre); kept for the record in BENCHMARKS.md.
+Default (the check): the renderer's ``mask`` output, one ray through each pixel centre (``grid``
+sampler, 1 spp), so mitsuba gives a pixel-centre mask, the rasteriser's convention; two independent
+implementations of the camera (mitsuba's perspective sensor from our c2w and fov vs pyrender's OpenGL
+projection) must then agree up to exact edge ties. ``--coverage SAMPLER:SPP`` (e.g. multijitter:64)
+instead thresholds the *coverage* alpha at 0.5, a different quantity (coverage >= 0.5 and "centre
+inside" differ where an edge passes within a sample spacing of a pixel centre); kept for the record.
 
-Run: .venv/bin/python bench/crosscheck_masks.py [--size 256] [--sampler grid --spp 1] [--seed 0]
+Run: .venv/bin/python bench/crosscheck_masks.py [--size 256] [--seed 0] [--coverage multijitter:64]
 Prints the minimum IoU per rig and writes bench/results/crosscheck.md.
 """
 
@@ -24,13 +24,12 @@ from pathlib import Path
 
 RIGS = ("reference", "one2345_24", "syncdreamer_16", "metta")
 SIZE = 256
-SPP = 1
-SAMPLER = "grid"
 
 
-def object_ious(item, rigs=RIGS, size: int = SIZE, spp: int = SPP, seed: int = 0,
-                sampler: str = SAMPLER) -> list[tuple]:
-    """[(rig, view index, IoU, raster mask pixels)] for every view of every rig, for one dataset Item."""
+def object_ious(item, rigs=RIGS, size: int = SIZE, seed: int = 0, coverage: tuple[str, int] | None = None
+                ) -> list[tuple]:
+    """[(rig, view index, IoU, raster mask pixels)] for every view of every rig, for one dataset Item.
+    Mitsuba side: the ``mask`` output, or with ``coverage=(sampler, spp)`` the coverage alpha >= 0.5."""
     import numpy as np
 
     from svrbench.bench.raster import RasterScene
@@ -38,15 +37,18 @@ def object_ious(item, rigs=RIGS, size: int = SIZE, spp: int = SPP, seed: int = 0
     from svrbench.bench.render.scene import RenderScene
     from svrbench.metrics.image import mask_iou
 
-    scene = RenderScene.from_file(item.gt_path, frame=item.gt_frame, sampler=sampler)
+    scene = RenderScene.from_file(item.gt_path, frame=item.gt_frame, sampler=coverage[0] if coverage else "independent")
     raster = RasterScene.from_file(item.gt_path, frame=item.gt_frame)
     rows = []
     for rig in rigs:
         cams, _ = rig_cameras(rig, scene.bounds, size=size, reference_camera=item.camera, seed=seed)
         for i in range(len(cams)):
-            alpha = scene.render(cams[i], spp=spp, outputs=("alpha",), seed=i).alpha
+            if coverage:
+                ours = scene.render(cams[i], spp=coverage[1], outputs=("alpha",), seed=i).alpha >= 0.5
+            else:
+                ours = scene.render(cams[i], outputs=("mask",)).mask
             mask = raster.render(cams[i], outputs=("mask",)).mask
-            rows.append((rig, int(i), mask_iou(alpha >= 0.5, mask), int(np.count_nonzero(mask))))
+            rows.append((rig, int(i), mask_iou(ours, mask), int(np.count_nonzero(mask))))
     return rows
 
 
@@ -57,25 +59,29 @@ def main() -> None:
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", type=int, default=SIZE)
-    ap.add_argument("--spp", type=int, default=SPP)
     ap.add_argument("--seed", type=int, default=0, help="dataset seed (and the metta rig's seed)")
-    ap.add_argument("--sampler", default=SAMPLER, choices=("grid", "multijitter", "independent"))
+    ap.add_argument("--coverage", default=None, metavar="SAMPLER:SPP",
+                    help="threshold coverage alpha instead, e.g. multijitter:64 (samplers: bench.render.scene.SAMPLERS)")
     ap.add_argument("--out", default=str(Path(__file__).with_name("results") / "crosscheck.md"))
     a = ap.parse_args()
+    coverage = None
+    if a.coverage:
+        name, _, n = a.coverage.partition(":")
+        coverage = (name, int(n or 64))
     ds = load_synthetic(a.seed)
     t0 = time.perf_counter()
     rows = []
     for it in ds.items():
-        rows += [(it.id, *r) for r in object_ious(it, size=a.size, spp=a.spp, seed=a.seed, sampler=a.sampler)]
+        rows += [(it.id, *r) for r in object_ious(it, size=a.size, seed=a.seed, coverage=coverage)]
     dt = time.perf_counter() - t0
-    what = "pixel-centre alpha (1 ray per pixel centre)" if a.sampler == "grid" and a.spp == 1 else \
-        f"coverage alpha >= 0.5 ({a.spp} spp, sampler `{a.sampler}`)"
+    what = (f"coverage alpha >= 0.5 ({coverage[1]} spp, sampler `{coverage[0]}`)" if coverage
+            else "`mask` output (one ray per pixel centre)")
+    cmd = f".venv/bin/python bench/crosscheck_masks.py --size {a.size} --seed {a.seed}" + (
+        f" --coverage {coverage[0]}:{coverage[1]}" if coverage else "")
     lines = [f"# Mask convention cross-check: mitsuba {what} vs rasterised pixel-centre mask", "",
-             f"Command: `.venv/bin/python bench/crosscheck_masks.py --size {a.size} --spp {a.spp} --seed {a.seed} "
-             f"--sampler {a.sampler}`",
-             f"Machine: {platform.machine()} CPU (2 cores, shared with other jobs); {len(rows)} views, {dt:.0f} s.",
-             f"Mitsuba alpha-only pass, {a.spp} spp, sampler `{a.sampler}`, {a.size}²; objects normalised as each rig says "
-             "(cameras moved, bench/render/rigcams.py).", "",
+             f"Command: `{cmd}`",
+             f"Machine: {platform.machine()} CPU (2 cores); {len(rows)} views at {a.size}², {dt:.0f} s. Objects "
+             "normalised as each rig says (cameras moved, bench/render/rigcams.py).", "",
              "| rig | views | min IoU | at (object, view) | mean IoU | views < 0.99 |", "|---|---|---|---|---|---|"]
     for rig in RIGS:
         rr = [r for r in rows if r[1] == rig]

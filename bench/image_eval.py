@@ -5,6 +5,9 @@ the GT: the rig's cameras placed for the GT's normalisation (e.g. One-2-3-45: bb
 0.8; ``render.rigcams``), so the same pixel means the same place. On the ``reference`` rig the GT image is the dataset's reference
 view (the method's input). GT renders are cached per item under ``<run>/cache/gt_renders``.
 PSNR of identical images is inf per view; rig means cap it at ``PSNR_CAP_DB`` (stated in notes).
+Masks (``mask_iou``, the region of ``psnr_masked``) are pixel-centre masks, the convention of the
+rasteriser and of dataset masks: the renderer's noise-free ``mask`` pass, not thresholded coverage.
+Colours are composited with the path-traced coverage alpha.
 """
 
 from __future__ import annotations
@@ -59,28 +62,32 @@ def _prepare(rgb: np.ndarray, alpha: np.ndarray, spec: ImageSpec) -> np.ndarray:
     return composite(rgb, alpha, bg)
 
 
+def _outputs(need_rgb: bool) -> tuple[str, ...]:
+    return ("rgb", "alpha", "mask") if need_rgb else ("mask",)
+
+
 def _gt_views(item, rig, cams, spec, dataset, gt_scene, cache: Path | None, need_rgb: bool = True):
-    """GT (rgb composited or None, alpha) per camera; cached on disk per item, rig, size, spp and pass.
+    """GT (rgb composited or None, bool mask) per camera; cached on disk per item, rig, size, spp and pass.
     ``gt_scene()`` gives the GT's render scene (built on first call, only when the cache misses)."""
     if rig == "reference":
         view = dataset.reference_view(item)
-        return [(view.rgb.astype(np.float32), view.mask.astype(np.float32))]
-    passname = "rgba" if need_rgb else "alpha"
+        return [(view.rgb.astype(np.float32), np.asarray(view.mask, bool))]
+    passname = "rgb-mask" if need_rgb else "mask"
     key = cache / f"{item.id}-{rig}-{spec.size}-{spec.spp}-{passname}.npz" if cache else None
     if key is not None and key.exists():
         with np.load(key) as z:
-            return list(zip(z["rgb"] if need_rgb else [None] * len(z["alpha"]), z["alpha"]))
+            return list(zip(z["rgb"] if need_rgb else [None] * len(z["mask"]), z["mask"]))
     scene = gt_scene()
     out = []
     for c in cams:
-        r = scene.render(c, spp=spec.spp or None, outputs=("rgb", "alpha") if need_rgb else ("alpha",))
-        out.append((_prepare(r.rgb_srgb, r.alpha, spec) if need_rgb else None, r.alpha.astype(np.float32)))
+        r = scene.render(c, spp=spec.spp or None, outputs=_outputs(need_rgb))
+        out.append((_prepare(r.rgb_srgb, r.alpha, spec) if need_rgb else None, r.mask))
     if key is not None:
         import tempfile
 
         key.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=key.parent, suffix=".npz", delete=False) as fh:
-            arrays = {"alpha": np.stack([o[1] for o in out])}
+            arrays = {"mask": np.stack([o[1] for o in out])}
             if need_rgb:
                 arrays["rgb"] = np.stack([o[0] for o in out])
             np.savez_compressed(fh, **arrays)
@@ -119,7 +126,7 @@ def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, p
             continue
         cams, _ = rig_cameras(rig, gt_bounds, size=None if rig == "reference" else spec.size,
                               reference_camera=item.camera, seed=seed)  # the rig's normalisation moves the cameras
-        need_rgb = bool(wanted - {"mask_iou"})  # masks alone need no path tracing: an alpha-only pass
+        need_rgb = bool(wanted - {"mask_iou"})  # masks alone need no path tracing: the mask pass only
         gts = _gt_views(item, rig, cams, spec, dataset, gt_scene, cache_dir, need_rgb)
         if rig == "reference":
             h, w = gts[0][1].shape[:2]
@@ -128,11 +135,11 @@ def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, p
         notes["render_variant"] = scene.variant
         vals: dict = {m: [] for m in wanted}
         preds = []
-        for cam, (g_rgb, g_alpha) in zip(cams, gts):
-            r = scene.render(cam, spp=spec.spp or None, outputs=("rgb", "alpha") if need_rgb else ("alpha",))
+        for cam, (g_rgb, gm) in zip(cams, gts):
+            r = scene.render(cam, spp=spec.spp or None, outputs=_outputs(need_rgb))
             p_rgb = _prepare(r.rgb_srgb, r.alpha, spec) if need_rgb else None
             preds.append(p_rgb)
-            pm, gm = r.alpha >= 0.5, g_alpha >= 0.5
+            pm = r.mask
             if "psnr" in wanted:
                 vals["psnr"].append(IM.psnr(*_resized((p_rgb, g_rgb), spec.psnr_size)))
             if "psnr_masked" in wanted:

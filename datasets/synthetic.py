@@ -15,9 +15,9 @@ of the GLB with the benchmark's mitsuba renderer (bench/render: fixed lighting, 
 samples per pixel, sampler seed 0), its sRGB colour composited on white with the render's alpha
 (``metrics.image.composite``, the compositing every rendered prediction gets); the **mask is the
 rasterised pixel-centre coverage** (bench/raster.py) at the same exact camera, and pixels outside it
-are white. (The rasteriser's mask is exact and noise-free; mitsuba's ``alpha >= 0.5`` agrees with it
-to IoU >= 0.99 -- see tests/test_render_crosscheck.py -- but its Monte Carlo noise flips up to ~0.7 %
-of the silhouette pixels of thin objects at 64 spp.) Files are cached under
+are white. (The rasteriser's mask is exact and noise-free; mitsuba's pixel-centre alpha agrees with it
+to IoU >= 0.99 on every rig view -- tests/test_render_crosscheck.py -- while its coverage alpha at
+64 spp carries Monte Carlo noise on the silhouettes of thin objects.) Files are cached under
 ``<cache>/synthetic/v<SYNTHETIC_VERSION>-seed<seed>-<mitsuba variant>`` (``<cache>`` =
 ``$SVRBENCH_CACHE`` or ``~/.cache/svrbench``; the variant is in the path because ``llvm_ad_rgb`` and
 ``scalar_rgb`` draw different samples); generation writes into a temporary folder renamed into place,

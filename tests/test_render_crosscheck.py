@@ -17,6 +17,7 @@ pytest.importorskip("mitsuba")
     ("classic/stanford_bunny/bunny.obj", "y-up", Camera(-20.0, 200.0, 2.2, width=256, height=256)),
 ])
 def test_mitsuba_alpha_matches_raster_mask(shared_data, rel, frame, cam):
+    """Real meshes, the default sampler's coverage alpha (what image metrics threshold) >= 0.5."""
     from svrbench.bench.render.scene import RenderScene
 
     path = shared_data / rel
@@ -50,7 +51,7 @@ def _raster_or_skip():
 
 def test_mitsuba_alpha_matches_raster_mask_every_synthetic_object_and_rig(synthetic_items):
     """Every synthetic object x every view of every rig (1653 views at 256^2), each object normalised as
-    its rig says; mitsuba's pixel-centre alpha (grid sampler, 1 spp) vs the raster mask: IoU >= 0.99."""
+    its rig says; the renderer's pixel-centre ``mask`` output vs the raster mask: IoU >= 0.99."""
     from svrbench.bench import crosscheck_masks as xc
 
     _raster_or_skip()
@@ -69,12 +70,17 @@ def test_mitsuba_alpha_matches_raster_mask_every_synthetic_object_and_rig(synthe
 
 
 def test_grid_sampler_alpha_is_a_binary_pixel_centre_mask(synthetic_items):
-    """At 1 spp the grid sampler's alpha is exactly 0 or 1 (one ray per pixel, none jittered)."""
+    """At 1 spp the grid sampler's alpha is exactly 0 or 1 (one ray per pixel, none jittered), and the
+    ``mask`` output is that pass, whatever the scene's own sampler and spp."""
     from svrbench.bench.render.scene import RenderScene
 
     it = synthetic_items[0]
-    a = RenderScene.from_file(it.gt_path, sampler="grid").render(it.camera.resized(64), spp=1, outputs=("alpha",)).alpha
+    cam = it.camera.resized(64)
+    a = RenderScene.from_file(it.gt_path, sampler="grid").render(cam, spp=1, outputs=("alpha",)).alpha
     assert set(np.unique(a).tolist()) == {0.0, 1.0}
+    r = RenderScene.from_file(it.gt_path, sampler="multijitter").render(cam, spp=16, outputs=("rgb", "mask"))
+    assert r.mask.dtype == bool and np.array_equal(r.mask, a >= 0.5)
+    assert r.rgb_srgb is not None and not set(np.unique(r.alpha).tolist()) <= {0.0, 1.0}  # coverage alpha is soft
 
 
 def test_crosscheck_detects_sub_pixel_offsets(synthetic_items):
@@ -85,7 +91,7 @@ def test_crosscheck_detects_sub_pixel_offsets(synthetic_items):
     _raster_or_skip()
     it = next(i for i in synthetic_items if i.category == "chair")
     cam = it.camera.resized(128)
-    alpha = RenderScene.from_file(it.gt_path, sampler="grid").render(cam, spp=1, outputs=("alpha",)).alpha >= 0.5
+    alpha = RenderScene.from_file(it.gt_path).render(cam, outputs=("mask",)).mask
     rs = raster.RasterScene.from_file(it.gt_path)
     mask = rs.render(cam, outputs=("mask",)).mask
     assert mask_iou(alpha, mask) >= 0.99

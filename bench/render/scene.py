@@ -10,6 +10,8 @@ Outputs (:class:`RenderOutput`), all (H,W[,3]) float32, row 0 = top, column 0 = 
   NaN/inf samples replaced by 0 (counted in ``nan_count``), clamped to [0, ``RADIANCE_CLAMP``];
 - ``rgb_srgb``: sRGB-encoded min(rgb_linear, 1), *not* composited (background 0; see metrics.image);
 - ``alpha``: pixel coverage in [0,1] (box filter over the pixel footprint);
+- ``mask``: (H,W) bool pixel-centre mask, the rasteriser's convention (bench/raster.py): a separate,
+  noise-free pass of one ray through each pixel centre (``grid`` sampler, 1 spp, no shading);
 - ``depth``: OpenCV z-depth (along the camera's viewing axis, world units; the depth camera.project
   returns), the mean over the pixel's hit samples; 0 where alpha = 0;
 - ``normal``: world-space (canonical frame) unit shading normal, mean over hit samples; 0 where alpha = 0.
@@ -41,7 +43,7 @@ from . import lighting as _lighting
 from . import materials as _materials
 from .variant import set_variant
 
-OUTPUTS = ("rgb", "alpha", "depth", "normal")
+OUTPUTS = ("rgb", "alpha", "mask", "depth", "normal")
 DEFAULT_SPP = 32  # from bench_render.py (b): ~36.5-37 dB vs 1024 spp at 256^2, ~0.1-0.13 s/frame
 MAX_IMAGE_SIDE = 2048
 MAX_SPP = 65536
@@ -80,6 +82,7 @@ class RenderOutput:
     nan_count: int
     spp: int
     integrator: str
+    mask: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -223,13 +226,13 @@ class RenderScene:
         return m
 
     # --- sensors and integrators ---------------------------------------------------------------------
-    def _sensor(self, cam: Camera):
+    def _sensor(self, cam: Camera, sampler: str | None = None):
         mi = self.mi
-        key = (int(cam.width), int(cam.height), float(cam.fov_deg))
+        key = (int(cam.width), int(cam.height), float(cam.fov_deg), sampler or self.sampler)
         if key not in self._sensors:
             self._sensors[key] = mi.load_dict({
                 "type": "perspective", "fov": key[2], "fov_axis": "y", "near_clip": self._clip[0],
-                "far_clip": self._clip[1], "sampler": _SAMPLER_DICTS[self.sampler],
+                "far_clip": self._clip[1], "sampler": _SAMPLER_DICTS[key[3]],
                 "film": {"type": "hdrfilm", "width": key[0], "height": key[1], "rfilter": {"type": "box"},
                          "pixel_format": "rgba"}})
         sensor = self._sensors[key]
@@ -275,15 +278,24 @@ class RenderScene:
         bad = [o for o in outs if o not in OUTPUTS]
         if bad or not outs:
             raise InputError("outputs", f"unknown or empty outputs {bad or outs}; choose from {', '.join(OUTPUTS)}")
+        want_rgb, want_aov = "rgb" in outs, "depth" in outs or "normal" in outs
+        main_pass = want_rgb or want_aov or "alpha" in outs
         spp = DEFAULT_SPP if spp is None else int(spp)
         if not 1 <= spp <= MAX_SPP:
             raise InputError("spp", f"samples per pixel must be in 1..{MAX_SPP}, got {spp}")
-        if self.sampler != "independent" and round(spp ** 0.5) ** 2 != spp:
+        if main_pass and self.sampler != "independent" and round(spp ** 0.5) ** 2 != spp:
             raise InputError("spp", f"the {self.sampler} sampler needs a square number of samples per pixel, got {spp}")
         self.check_camera(camera)
         w, h = int(camera.width), int(camera.height)
+        mask = None
+        if "mask" in outs:
+            integ, _ = self._integrator(False, False, 0)
+            img = self.mi.render(self.scene, sensor=self._sensor(camera, "grid"), integrator=integ, spp=1, seed=seed)
+            a = np.array(img, dtype=np.float32).reshape(h, w, -1)[..., 3]
+            mask = np.isfinite(a) & (a >= 0.5)
+        if not main_pass:
+            return RenderOutput(None, None, None, None, None, self.variant, 0, 1, "pixel-centre mask", mask)
         spp_pass = 0  # mitsuba splits large renders into passes itself
-        want_rgb, want_aov = "rgb" in outs, "depth" in outs or "normal" in outs
         integ, name = self._integrator(want_rgb, want_aov, spp_pass)
         img = self.mi.render(self.scene, sensor=self._sensor(camera), integrator=integ, spp=spp, seed=seed)
         a = np.array(img, dtype=np.float32).reshape(h, w, -1)
@@ -308,4 +320,4 @@ class RenderScene:
                 ln = np.linalg.norm(n, axis=-1, keepdims=True)
                 normal = np.where(ln > 1e-8, n / np.maximum(ln, 1e-8), 0.0).astype(np.float32)
         return RenderOutput(rgb_lin, rgb_s, alpha.astype(np.float32) if "alpha" in outs or want_rgb else None,
-                            depth, normal, self.variant, nan_count, spp, name)
+                            depth, normal, self.variant, nan_count, spp, name, mask)
