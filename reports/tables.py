@@ -19,9 +19,9 @@ from typing import Iterable, Mapping, Sequence
 
 from svrbench.datasets.errors import InputError
 from svrbench.reports.records import Record, Run
+from svrbench.metrics.image import PSNR_CAP_DB
 from svrbench.reports.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, Summary, median, summarize
 
-PSNR_CAP_DB = 100.0
 CAPPED_METRICS = ("psnr", "psnr_masked")
 
 _FALLBACK_HIGHER_IS_BETTER = {
@@ -209,7 +209,7 @@ def _column_stats(col: Column, recs: Sequence[Record], methods: tuple[str, ...],
             continue
         complete.append(item)
         for m, v in row.items():
-            if col.metric.split("@", 1)[0] in CAPPED_METRICS and v > PSNR_CAP_DB:
+            if col.metric.split("@", 1)[0] in CAPPED_METRICS and v >= PSNR_CAP_DB:  # == : capped in a rig mean
                 v, capped = PSNR_CAP_DB, capped + 1
             values[m].append(v)
     all_null = None
@@ -285,7 +285,7 @@ def _with_notes(t: Table) -> Table:
         if any(t.columns[j].metric.split("@", 1)[0] in CAPPED_METRICS for j in idx):
             capped = sum(t.stats[j].capped for j in idx if t.columns[j].metric.split("@", 1)[0] in CAPPED_METRICS)
             notes.append(f"{info.name}: PSNR of identical images (inf) is capped at {PSNR_CAP_DB:g} dB "
-                         f"in aggregation ({capped} value(s) capped).")
+                         f"in aggregation ({capped} value(s) at the cap).")
     return Table(t.title, t.protocols, t.methods, t.columns, t.stats, t.cells, t.times, tuple(notes),
                  t.resamples, t.seed)
 

@@ -60,7 +60,7 @@ def run_dir(tmp_path: Path) -> Path:
                     "chamfer_l1": CD[m][i], "fscore": {"0.01": F01[m][i], "0.02": F01[m][i] + 5}, "lpips": None}))
             # second protocol: approximate, with PSNR inf, only two methods, no reconstruct_s for gamma
             if m != "gamma" and item in ("i0", "i1"):
-                psnr = {"alpha": (20.0, "inf"), "beta_net": (15.0, 17.0)}[m][int(item[1])]
+                psnr = {"alpha": (20.0, "inf"), "beta_net": (15.0, 100.0)}[m][int(item[1])]  # 100: capped in a rig mean
                 _put(run, _record(m, item, "o2345", approximate=True, timings={"total_s": 3.0 if m == "alpha" else 5.0},
                                   metrics={"psnr": psnr, "fscore": {"0.05": 90.0}}))
     bad = run / "records" / "gamma" / "onet" / "i9"
@@ -120,9 +120,10 @@ def test_psnr_cap_and_main_table(run_dir):
     assert set(per) == {"o2345", "onet"} and main.multi_protocol
     j = _col(main, "o2345", "psnr")
     assert main.cells[("alpha", j)].mean == pytest.approx((20.0 + PSNR_CAP_DB) / 2)
-    assert main.stats[j].capped == 1 and main.stats[j].methods == ("alpha", "beta_net")
+    assert main.stats[j].capped == 2 and main.stats[j].methods == ("alpha", "beta_net")
+    assert main.cells[("beta_net", j)].mean == pytest.approx((15.0 + PSNR_CAP_DB) / 2)
     assert main.cells[("gamma", j)] is None  # gamma never ran o2345
-    assert any("capped at 100 dB" in n and "1 value(s)" in n for n in main.notes)
+    assert any("capped at 100 dB" in n and "2 value(s) at the cap" in n for n in main.notes)
     assert any("APPROXIMATE" in n for n in main.notes)
     assert [c.metric for c in per["onet"].columns] == ["chamfer_l1", "fscore@0.01", "fscore@0.02", "lpips"]
 
