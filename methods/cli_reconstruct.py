@@ -4,11 +4,12 @@ Input, one of:
 
 - ``--gt MESH [--gt-frame F]``: the reference view is rendered from the GT mesh
   (``svrbench.bench.raster``) at ``--elevation`` (default 20), ``--azimuth`` (0), ``--radius``
-  (default: fitted so the mesh's bounding sphere, centred on its bounding-box centre, fills the
-  vertical field of view with a 10% margin: ``r / sin(fov/2) * 1.1``), ``--fov`` 49.1, ``--size``
-  256; the camera targets the bounding-box centre. The GT is also handed to methods that need it.
-- ``--image IMG [--mask MASK] [--camera CAMERA.json]``: an RGB(A) image; alpha > 0.5 is the mask
-  when ``--mask`` is not given (RGB composited on white); the camera JSON is read with
+  (default: ``bench.camera.fit_camera``, the radius at which the mesh's projection spans 85% of the
+  image, as dataset reference cameras are fitted), ``--fov`` 49.1, ``--size`` 256; the camera
+  targets the bounding-box centre. The GT is also handed to methods that need it.
+- ``--image IMG [--mask MASK] [--camera CAMERA.json]``: an RGB(A) image read as dataset views are
+  (``datasets.views.read_view``): the mask is ``--mask``, else alpha > 0.5, else "differs from white";
+  colours are composited on white and white outside the mask; the camera JSON is read with
   ``Camera.from_dict`` (default: ``--elevation``/``--azimuth``/``--radius`` (2.0)/``--fov`` at the
   image size).
 
@@ -74,33 +75,13 @@ def render_view(gt_path: str, gt_frame: str, camera):
     return View(rgb=rgb, mask=mask, camera=camera, background=(1.0, 1.0, 1.0), source="rendered-from-gt")
 
 
-def read_image(path: str, mask_path: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(rgb (H,W,3) float32 sRGB in [0,1] on white, mask (H,W) bool) from an RGB(A) image and an
-    optional mask file, read as the dataset loaders read them."""
-    from svrbench.datasets.views import read_image as read_rgba
-    from svrbench.datasets.views import read_mask
-
-    rgb, alpha = read_rgba(path)
-    if alpha is not None:
-        rgb = rgb * alpha[..., None] + (1.0 - alpha[..., None])
-    if mask_path:
-        mask = read_mask(mask_path)
-        if mask.shape != rgb.shape[:2]:
-            raise InputError(mask_path, f"mask is {mask.shape[1]}x{mask.shape[0]} but the image is "
-                             f"{rgb.shape[1]}x{rgb.shape[0]}")
-    elif alpha is not None:
-        mask = alpha > 0.5
-    else:
-        raise InputError(path, "image has no alpha channel; give --mask")
-    return rgb.astype(np.float32), mask
-
-
 def _image_view(args):
+    """The input View, read exactly as dataset loaders read theirs (``datasets.views.read_view``)."""
     from svrbench.bench.camera import Camera
-    from svrbench.datasets.item import View
+    from svrbench.datasets.views import read_view
 
-    rgb, mask = read_image(args.image, args.mask)
-    h, w = mask.shape
+    view = read_view(args.image, args.mask, source="photo")
+    h, w = view.mask.shape
     if args.camera:
         try:
             d = json.loads(Path(args.camera).read_text())
@@ -115,8 +96,9 @@ def _image_view(args):
     else:
         cam = Camera(args.elevation, args.azimuth, args.radius or 2.0, fov_deg=args.fov, width=w, height=h)
         cam_source = "default (command-line angles)"
-    view = View(rgb=rgb, mask=mask, camera=cam, source="photo")
-    return view, {"kind": "image", "image": str(args.image), "mask": args.mask or "alpha", "camera": cam_source}
+    mask_source = args.mask or ("alpha" if view.source == "photo" else "differs from the white background")
+    return replace(view, camera=cam), {"kind": "image", "image": str(args.image), "mask": mask_source,
+                                       "camera": cam_source}
 
 
 def _save_png(path: Path, arr: np.ndarray) -> None:
