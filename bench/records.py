@@ -18,6 +18,10 @@ from pathlib import Path
 from typing import Any
 
 SCHEMA_VERSION = 1
+# Bump when a metric's definition or computation changes: it is part of every record's cache key, so
+# records computed the old way are recomputed, never mixed with new ones. 2: image masks are the
+# renderer's pixel-centre mask pass (was coverage alpha >= 0.5).
+EVAL_VERSION = 2
 STATUSES = ("ok", "failed", "timeout", "skipped")
 
 
@@ -105,9 +109,9 @@ def make_record(*, key: str, status: str, method: dict, item: dict, protocol: di
                 skipped: dict | None = None, timings: dict | None = None, hashes: dict | None = None,
                 notes: dict | None = None, extra: dict | None = None) -> dict:
     assert status in STATUSES, status
-    rec = {"schema": SCHEMA_VERSION, "key": key, "status": status, "error": error, "method": method, "item": item,
-           "protocol": protocol, "metrics": metrics or {}, "alignment": alignment, "skipped": skipped or {},
-           "timings": timings or {}, "hashes": hashes or {}, "notes": notes or {}, "seed": seed,
+    rec = {"schema": SCHEMA_VERSION, "eval_version": EVAL_VERSION, "key": key, "status": status, "error": error,
+           "method": method, "item": item, "protocol": protocol, "metrics": metrics or {}, "alignment": alignment,
+           "skipped": skipped or {}, "timings": timings or {}, "hashes": hashes or {}, "notes": notes or {}, "seed": seed,
            "config_hash": config_hash, **provenance()}
     if extra:
         rec.update(extra)

@@ -24,7 +24,7 @@ from .config import MethodSpec, RunConfig
 from .executors import InlineExecutor
 from .planner import plan_protocol
 from .protocol import GEOMETRY_METRICS
-from .records import digest, file_sha256, make_record, provenance, read_json, record_path, write_json_atomic
+from .records import EVAL_VERSION, digest, file_sha256, make_record, provenance, read_json, record_path, write_json_atomic
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ class Runner:
             for m in self.cfg.methods:
                 keys, todo = {}, []
                 for pn in self.protocols:
-                    key = digest([m.fingerprint(), cfg_hash, ih, pn, self.protocol_hash[pn]])
+                    key = digest([m.fingerprint(), cfg_hash, ih, pn, self.protocol_hash[pn], EVAL_VERSION])
                     keys[pn] = key
                     old = read_json(record_path(self.out, m.label, pn, item.id))
                     done = (old is not None and old.get("key") == key and not self.force

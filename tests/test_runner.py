@@ -63,7 +63,7 @@ def records(out):
             for p in (out / "records").rglob("record.json")}
 
 
-def test_statuses_isolation_cache_and_resume(tmp_path, capsys):
+def test_statuses_isolation_cache_and_resume(tmp_path, capsys, monkeypatch):
     methods = f"""
 [[methods]]
 id = "oracle"
@@ -105,6 +105,15 @@ command = ["{PY}", "-c", "print('wrote nothing')"]
     assert main(["run", cfg, "--quiet"]) == 0
     assert "7 cached, computed: ok 1" in capsys.readouterr().out
     assert {k: r["key"] for k, r in records(out).items()} == before
+
+    # a new evaluation version (a metric computed differently) recomputes everything
+    import svrbench.bench.runner as runner_mod
+
+    monkeypatch.setattr(runner_mod, "EVAL_VERSION", runner_mod.EVAL_VERSION + 1)
+    assert main(["run", cfg, "--quiet"]) == 0
+    assert "8 records planned, 0 cached" in capsys.readouterr().out
+    after = {k: r["key"] for k, r in records(out).items()}
+    assert after.keys() == before.keys() and all(after[k] != before[k] for k in before)
 
 
 def test_config_errors_name_the_key(tmp_path):
