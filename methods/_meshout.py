@@ -27,6 +27,33 @@ def write_mesh_glb(path: str | Path, vertices: np.ndarray, faces: np.ndarray) ->
     return path
 
 
+def occupancy_mesh(occ: np.ndarray, origin, step: float, smooth: float = 0.0, who: str = "method",
+                   to_world: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Closed surface of an (nx,ny,nz) occupancy grid in [0,1]: voxel (i,j,k) is at ``origin + step *
+    (i,j,k)``; zero-padded, smoothed by a Gaussian of ``smooth`` voxels, marching cubes at level 0.5
+    (scikit-image); ``to_world`` (4x4) maps grid coordinates to the world. Faces wound outward.
+    Raises MethodFailed (naming ``who``) when nothing is occupied."""
+    from scipy.ndimage import gaussian_filter
+    from skimage.measure import marching_cubes
+
+    from .errors import MethodFailed
+
+    occ = np.pad(np.asarray(occ, np.float32), 1)
+    if smooth > 0:
+        occ = gaussian_filter(occ, smooth)
+    if occ.max() < 0.5:
+        raise MethodFailed(f"{who}: the carved volume is empty at this resolution")
+    verts, faces, _, _ = marching_cubes(occ, level=0.5, spacing=(step, step, step), allow_degenerate=False)
+    v = verts + (np.asarray(origin, np.float64) - step)  # undo the padding
+    if to_world is not None:
+        v = v @ to_world[:3, :3].T + to_world[:3, 3]
+    faces = np.asarray(faces, dtype=np.int64)
+    tri = v[faces]
+    if np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() < 0:  # signed volume
+        faces = faces[:, ::-1]
+    return v, faces
+
+
 class Stopwatch:
     """Wall-clock timer: ``sw.lap("stage")`` records seconds since the previous lap; ``sw.timings()``
     returns the laps plus ``total_s`` since construction."""

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._meshout import Stopwatch, write_mesh_glb
+from ._meshout import Stopwatch, occupancy_mesh, write_mesh_glb
 from .base import MethodContext, MethodInfo, Reconstruction
 from .ellipsoid import check_view, fit_ellipsoid
 
@@ -56,9 +56,6 @@ def _world_per_px(mask: np.ndarray, camera) -> float:
 
 def carve(mask: np.ndarray, camera, profile: str = "round", resolution: int = 96, smooth: float = 0.7):
     """Vertices (V,3) world and faces (F,3) of the hull (see the module docstring)."""
-    from scipy.ndimage import gaussian_filter
-    from skimage.measure import marching_cubes
-
     k = _world_per_px(mask, camera)
     h_w = depth_prior_px(mask, camera, profile) * k  # half-length along each pixel's ray (world)
     f, L = camera.focal_px, float(camera.radius)
@@ -89,22 +86,7 @@ def carve(mask: np.ndarray, camera, profile: str = "round", resolution: int = 96
     t_c = (p_cv[idx] @ np.array([0.0, 0.0, L])) / t  # foot of the target on that ray
     occ = np.zeros(len(p_cv), dtype=np.float32)
     occ[idx[np.abs(t - t_c) <= h_w[vi, ui]]] = 1.0
-    occ = np.pad(occ.reshape(tuple(n)), 1)
-    if smooth > 0:
-        occ = gaussian_filter(occ, smooth)
-    if occ.max() < 0.5:
-        from .errors import MethodFailed
-
-        raise MethodFailed("hull1v: the carved volume is empty at this resolution (mask too small?)")
-    verts, faces, _, _ = marching_cubes(occ, level=0.5, spacing=(step, step, step), allow_degenerate=False)
-    verts_cv = verts + (lo - step)  # undo the padding
-    v_w = verts_cv @ c2w[:3, :3].T + c2w[:3, 3]
-    faces = np.asarray(faces, dtype=np.int64)
-    tri = v_w[faces]
-    signed_vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
-    if signed_vol < 0:  # keep normals outward
-        faces = faces[:, ::-1]
-    return v_w, faces
+    return occupancy_mesh(occ.reshape(tuple(n)), lo, step, smooth, "hull1v", to_world=c2w)
 
 
 class Hull1VMethod:

@@ -41,6 +41,8 @@ BUILTINS: dict[str, tuple[str, str]] = {
                   "ellipsoid fitted to the reference silhouette and camera (MeTTA's no-initial-mesh ablation)"),
     "hull1v": ("svrbench.methods.hull1v:Hull1VMethod",
                "single-view silhouette cone carved by an inflation depth prior (lower-bound baseline)"),
+    "one2345-oracle": ("svrbench.methods.one2345.oracle:One2345OracleMethod",
+                       "One-2-3-45's poses and elevation estimator on GT views, visual-hull reconstruction (stand-in)"),
     "precomputed": ("svrbench.methods.precomputed:PrecomputedMethod",
                     "reads <root>/<item_id>.{glb,obj,ply} made elsewhere"),
     "external": ("svrbench.methods.external:ExternalMethod",
