@@ -108,6 +108,9 @@ def criterion_value(criterion: str, precision: float, recall: float) -> float:
     return 0.0 if precision + recall == 0 else 2.0 * precision * recall / (precision + recall)
 
 
+ICP_MAX_RESCALE = 1.5
+
+
 def _pcd(points: np.ndarray):
     import open3d as o3d
 
@@ -120,8 +123,10 @@ def icp(src: np.ndarray, dst, init: np.ndarray, threshold: float, max_iter: int,
     """Point-to-point ICP (open3d) of ``src`` onto ``dst`` from ``init``; returns a 4x4 similarity.
 
     ``dst`` may be an (M,3) array or an open3d PointCloud built once by the caller. Guards against
-    degenerate sets and runaway scale: a non-finite, singular or wildly rescaled result (scale off by
-    more than 100x from ``init``'s) returns ``init`` unchanged, so the answer is always finite.
+    degenerate sets and runaway scale: a non-finite or singular result, or one whose scale is off by
+    more than ``ICP_MAX_RESCALE`` from ``init``'s, returns ``init`` unchanged. (ICP with scaling can
+    shrink the source into one part of the target, where every source point is an inlier; the
+    starts come from a scale grid, so ICP only needs to refine the scale, not find it.)
     """
     import open3d as o3d
 
@@ -139,6 +144,6 @@ def icp(src: np.ndarray, dst, init: np.ndarray, threshold: float, max_iter: int,
         return init.copy()
     s0 = abs(np.linalg.det(init[:3, :3])) ** (1.0 / 3.0)
     s1 = abs(np.linalg.det(out[:3, :3])) ** (1.0 / 3.0)
-    if not (np.isfinite(s1) and s0 / 100.0 < s1 < s0 * 100.0):
+    if not (np.isfinite(s1) and s0 / ICP_MAX_RESCALE <= s1 <= s0 * ICP_MAX_RESCALE):
         return init.copy()
     return out

@@ -20,8 +20,9 @@ from typing import Any
 SCHEMA_VERSION = 1
 # Bump when a metric's definition or computation changes: it is part of every record's cache key, so
 # records computed the old way are recomputed, never mixed with new ones. 2: image masks are the
-# renderer's pixel-centre mask pass (was coverage alpha >= 0.5).
-EVAL_VERSION = 2
+# renderer's pixel-centre mask pass (was coverage alpha >= 0.5). 3: alignment discards an ICP result
+# rescaled by more than 1.5x from its start (bench._align_icp.ICP_MAX_RESCALE; was 100x).
+EVAL_VERSION = 3
 STATUSES = ("ok", "failed", "timeout", "skipped")
 
 

@@ -1,7 +1,9 @@
 """``precomputed``: meshes made elsewhere, read from ``<root>/<item_id>.{glb,obj,ply}``.
 
 Options: ``root`` (folder, required), ``frame`` (the frame of those files, default ``"y-up"``),
-``version`` (a label for the results, default ``"precomputed"``). The item id comes from
+``version`` (a label for the results, default ``"precomputed"``), ``pattern`` (a path under
+``root`` with ``{id}`` for the item id, for tools with their own layout, e.g. One-2-3-45's
+``"{id}/mesh.ply"`` with ``frame = "z-up"``; default: ``<item_id>`` plus the first suffix found). The item id comes from
 ``context.options["item_id"]`` (the runner passes it). The file is returned in place (not copied
 or converted, so OBJ materials and textures stay valid) with ``frame`` as its frame; when several
 suffixes exist the first of glb, obj, ply wins. ``total_s`` is the look-up time; a sidecar
@@ -25,7 +27,8 @@ SUFFIXES = (".glb", ".obj", ".ply")
 class PrecomputedMethod:
     """See the module docstring."""
 
-    def __init__(self, root: str | None = None, frame: str = "y-up", version: str = "precomputed"):
+    def __init__(self, root: str | None = None, frame: str = "y-up", version: str = "precomputed",
+                 pattern: str | None = None):
         from svrbench.datasets.frames import frame_matrix
 
         where = "method 'precomputed'"
@@ -38,14 +41,17 @@ class PrecomputedMethod:
             frame_matrix(frame)
         except InputError as e:
             raise InputError(where, e.problem) from None
-        self.frame, self.version = str(frame), str(version)
+        if pattern is not None and (not isinstance(pattern, str) or "{id}" not in pattern):
+            raise InputError(where, f"pattern must be a path containing {{id}}, got {pattern!r}")
+        self.frame, self.version, self.pattern = str(frame), str(version), pattern
 
     def info(self) -> MethodInfo:
         return MethodInfo(id="precomputed", version=self.version, needs=(), output_frame=self.frame,
                           resources={"gpu": 0}, description=f"meshes read from {self.root}")
 
     def find(self, item_id: str) -> Path:
-        candidates = [self.root / f"{item_id}{s}" for s in SUFFIXES]
+        candidates = ([self.root / self.pattern.replace("{id}", item_id)] if self.pattern
+                      else [self.root / f"{item_id}{s}" for s in SUFFIXES])
         for c in candidates:
             if c.is_file():
                 return c

@@ -177,6 +177,16 @@ def test_precomputed(tmp_path):
         get_method("precomputed")
     with pytest.raises(InputError, match="not a folder"):
         get_method("precomputed", root=str(tmp_path / "nope"))
+    # a tool's own layout, e.g. One-2-3-45's exp/<name>/mesh.ply (z-up)
+    (tmp_path / "exp" / "chair").mkdir(parents=True)
+    trimesh.creation.box().export(tmp_path / "exp" / "chair" / "mesh.ply")
+    m = get_method("precomputed", root=str(tmp_path / "exp"), frame="z-up", pattern="{id}/mesh.ply")
+    rec = m.reconstruct(None, tmp_path / "w", MethodContext(options={"item_id": "chair"}))
+    assert rec.mesh_path == str(tmp_path / "exp" / "chair" / "mesh.ply")
+    with pytest.raises(MethodFailed, match=r"sofa/mesh\.ply"):
+        m.reconstruct(None, tmp_path / "w", MethodContext(options={"item_id": "sofa"}))
+    with pytest.raises(InputError, match="pattern"):
+        get_method("precomputed", root=str(tmp_path / "exp"), pattern="mesh.ply")
 
 
 # --- external -----------------------------------------------------------------------------------
