@@ -2,7 +2,7 @@
 
 (a) Estimator error against run time, every synthetic object (set v2, seed 0): the four nearby views
     rasterised around the item's true reference camera, tracks from each stand-in matcher (oracle,
-    orb), then the official coarse-to-fine search (10 deg, then 1 deg) side by side with an
+    orb, sift), then the official coarse-to-fine search (10 deg, then 1 deg) side by side with an
     exhaustive 1-deg grid over the same range: |estimate - truth| and seconds per object.
 (b) Cost of an elevation error: one2345-oracle with the elevation forced to truth + offset, F@0.05
     after the one2345_approx alignment, on every third object.
@@ -37,13 +37,13 @@ def nearby(item):
 def part_a(items) -> list[str]:
     from svrbench.datasets.errors import InputError
     from svrbench.methods.one2345 import estimate_elevation
-    from svrbench.methods.one2345.tracks import oracle_tracks, orb_tracks
+    from svrbench.methods.one2345.tracks import feature_tracks, oracle_tracks
 
     rows = {}
     for it in items:
         gt, cams, outs = nearby(it)
         tracks = {"oracle": oracle_tracks(gt.vertices, gt.faces, cams, [o.depth for o in outs]),
-                  "orb": orb_tracks([o.rgb for o in outs], [o.mask for o in outs])}
+                  **{k: feature_tracks([o.rgb for o in outs], [o.mask for o in outs], kind=k) for k in ("orb", "sift")}}
         for matcher, tr in tracks.items():
             for search, kw in (("coarse-to-fine", {}), ("exhaustive 1 deg", {"coarse_deg": 1.0})):
                 t0 = time.perf_counter()

@@ -154,7 +154,8 @@ def parse_record(data: object, path: Path) -> Record:
     status = data.get("status")
     if status not in STATUSES:
         raise ValueError(f"status {status!r} is not one of {', '.join(STATUSES)}")
-    method = _name(data.get("method"), "id")
+    m = data.get("method")
+    method = _name(m, "label" if isinstance(m, Mapping) and m.get("label") else "id")  # the config's row name
     item_obj = data.get("item")
     item = _name(item_obj, "id")
     proto = data.get("protocol")

@@ -94,14 +94,15 @@ def test_visual_hull_of_a_sphere():
     assert np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() > 0  # outward winding
 
 
-def test_orb_tracks_follow_a_known_shift():
-    from svrbench.methods.one2345.tracks import orb_tracks
+@pytest.mark.parametrize("kind", ["orb", "sift"])
+def test_feature_tracks_follow_a_known_shift(kind):
+    from svrbench.methods.one2345.tracks import feature_tracks
 
     rng = np.random.default_rng(3)
     base = np.kron(rng.uniform(0, 1, (24, 24, 3)), np.ones((8, 8, 1)))  # 192² blocky texture
     shifts = [(0, 0), (5, 3), (9, 7)]  # (du, dv) pixels
     imgs = [np.roll(base, (dv, du), axis=(0, 1))[16:176, 16:176] for du, dv in shifts]
-    tracks = orb_tracks(imgs)
+    tracks = feature_tracks(imgs, kind=kind)
     assert len(tracks) >= 10
     off = np.array([[t[k][0] - t[0][0] - du, t[k][1] - t[0][1] - dv] for t in tracks for k, (du, dv) in enumerate(shifts)])
     assert np.abs(np.median(off, axis=0)).max() < 0.5  # unbiased

@@ -227,3 +227,19 @@ def test_missing_record_counts_and_all_corrupt(tmp_path):
     (bad / "record.json").write_text("[]")
     with pytest.raises(InputError, match="1 record file"):
         load_run(tmp_path / "bad")
+
+
+def test_method_variants_are_rows_by_label(tmp_path):
+    """Two configs of one method id (labels differ) are two rows, never pooled into one."""
+    run = tmp_path / "run"
+    for label, cd in (("hull", 0.1), ("hull-fine", 0.05)):
+        for item in ITEMS:
+            rec = _record("hull1v", item, "onet", metrics={"chamfer_l1": cd})
+            rec["method"]["label"] = label
+            d = run / "records" / label / "onet" / item
+            d.mkdir(parents=True, exist_ok=True)
+            (d / "record.json").write_text(json.dumps(rec))
+    t = build_table(load_run(run))
+    assert t.methods == ("hull", "hull-fine")
+    j = _col(t, "onet", "chamfer_l1")
+    assert t.cells[("hull", j)].mean == pytest.approx(0.1) and t.cells[("hull-fine", j)].mean == pytest.approx(0.05)

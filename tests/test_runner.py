@@ -134,3 +134,16 @@ def test_unknown_method_fails_before_running(tmp_path, capsys):
     assert main(["run", cfg, "--quiet"]) == 2
     assert "did you mean 'ellipsoid'" in capsys.readouterr().err
     assert not (tmp_path / "out" / "records").exists()
+
+
+@pytest.mark.parametrize("name", ["default.toml", "one2345.toml"])
+def test_shipped_run_configs_load_and_name_known_methods(name):
+    from pathlib import Path
+
+    from svrbench.bench.protocol import load_protocol
+    from svrbench.methods.registry import list_methods
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "bench" / "configs" / name)
+    known = {e.id for e in list_methods()}
+    assert cfg.methods and all(m.id in known for m in cfg.methods)
+    assert all(load_protocol(p) for p in cfg.protocols)

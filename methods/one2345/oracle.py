@@ -6,8 +6,9 @@ for what they are, so the id says "oracle". What is kept is the paper's geometry
 1. "Zero123" = the GT rendered (bench.raster) at the relative poses the official code asks for,
    around the input's *true* camera (``view.camera``): perfect, mutually consistent novel views.
 2. Elevation: the official estimator (``elevation.py``) on the four nearby views, with keypoint
-   tracks from ``matcher`` = ``"oracle"`` (projected GT surface points) or ``"orb"`` (scikit-image
-   ORB); or ``elevation`` given as a number (degrees), to study its effect (the paper's Fig. 10).
+   tracks from ``matcher`` = ``"oracle"`` (projected GT surface points), ``"orb"`` or ``"sift"``
+   (scikit-image features); or ``elevation`` given as a number (degrees), to study its effect (the
+   paper's Fig. 10).
    A failed estimate falls back to elevation 0 (polar 90), as the official ``stage1_run`` does.
 3. Source cameras: the 32 stage-2 poses (``poses.py``) around an input at the *estimated*
    elevation, azimuth 0, radius 1.2, the renders' fov.
@@ -32,7 +33,7 @@ from ..errors import MethodFailed
 from .elevation import NEARBY_DELTAS, estimate_elevation
 from .hull import visual_hull
 from .poses import RADIUS, relative_camera, source_deltas
-from .tracks import MATCHERS, oracle_tracks, orb_tracks
+from .tracks import MATCHERS, feature_tracks, oracle_tracks
 
 
 class One2345OracleMethod:
@@ -85,7 +86,7 @@ class One2345OracleMethod:
             if self.matcher == "oracle":
                 tracks = oracle_tracks(gt.vertices, gt.faces, near_cams, [o.depth for o in near], seed=ctx.seed)
             else:
-                tracks = orb_tracks([o.rgb for o in near], [o.mask for o in near])
+                tracks = feature_tracks([o.rgb for o in near], [o.mask for o in near], kind=self.matcher)
             sw.lap("match")
             try:
                 est = estimate_elevation(tracks, NEARBY_DELTAS, size=c0.width, fov_deg=c0.fov_deg, norm=self.norm)

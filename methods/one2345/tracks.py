@@ -6,9 +6,10 @@ Two stand-ins, named for what they are:
 - :func:`oracle_tracks` ("oracle"): GT surface points projected into every view where the
   rasterised depth shows them (visible within ``depth_tol`` x radius); exact correspondences, so
   the estimate is limited only by the relative poses.
-- :func:`orb_tracks` ("orb"): ORB keypoints and binary descriptors (scikit-image), matched per pair
-  with a cross check and Lowe's ratio, chained into tracks (a track keeps at most one keypoint per
-  view; a chain that reaches two keypoints in one view is dropped).
+- :func:`feature_tracks` ("orb" or "sift"): ORB (binary) or SIFT (float, sub-pixel) keypoints and
+  descriptors from scikit-image, matched per pair with a cross check and Lowe's ratio, chained into
+  tracks (a track keeps at most one keypoint per view; a chain that reaches two keypoints in one
+  view is dropped).
 
 Pixel coordinates are pixel-centre ones (u right, v down): scikit-image's (row, col) + 0.5.
 """
@@ -22,7 +23,7 @@ import numpy as np
 
 from svrbench.bench.camera import Camera
 
-MATCHERS = ("oracle", "orb")
+MATCHERS = ("oracle", "orb", "sift")
 
 
 def oracle_tracks(vertices: np.ndarray, faces: np.ndarray, cams: Sequence[Camera], depths: Sequence[np.ndarray],
@@ -45,20 +46,30 @@ def oracle_tracks(vertices: np.ndarray, faces: np.ndarray, cams: Sequence[Camera
     return [t for t in tracks if len(t) >= min_views]
 
 
-def orb_tracks(images: Sequence[np.ndarray], masks: Sequence[np.ndarray] | None = None, n_keypoints: int = 400,
-               max_ratio: float = 0.8, min_views: int = 3) -> list[dict]:
-    """ORB tracks over (H,W,3) images in [0,1]; keypoints outside ``masks`` (if given) are dropped."""
+def _features(gray: np.ndarray, kind: str, n_keypoints: int) -> tuple[np.ndarray, np.ndarray]:
+    """(keypoints (K,2) as (row, col), descriptors (K,D)) of one grey image; empty when none.
+    ``n_keypoints`` caps ORB's (its strongest); SIFT keeps all it finds."""
+    from skimage.feature import ORB, SIFT
+
+    det = ORB(n_keypoints=n_keypoints, fast_threshold=0.05) if kind == "orb" else SIFT(n_octaves=4)
+    try:
+        det.detect_and_extract(gray)
+        kp, ds = np.asarray(det.keypoints, np.float64), det.descriptors
+    except RuntimeError:  # no keypoints at all (e.g. a flat image)
+        return np.zeros((0, 2)), np.zeros((0, 256 if kind == "orb" else 128))
+    return kp, ds
+
+
+def feature_tracks(images: Sequence[np.ndarray], masks: Sequence[np.ndarray] | None = None, kind: str = "orb",
+                   n_keypoints: int = 400, max_ratio: float = 0.8, min_views: int = 3) -> list[dict]:
+    """``kind`` ("orb" | "sift") tracks over (H,W,3) images in [0,1]; keypoints outside ``masks`` (if
+    given) are dropped."""
     from skimage.color import rgb2gray
-    from skimage.feature import ORB, match_descriptors
+    from skimage.feature import match_descriptors
 
     kps, descs = [], []
     for k, img in enumerate(images):
-        orb = ORB(n_keypoints=n_keypoints, fast_threshold=0.05)
-        try:
-            orb.detect_and_extract(rgb2gray(np.asarray(img, np.float64)))
-            kp, ds = orb.keypoints, orb.descriptors
-        except RuntimeError:  # no keypoints at all (e.g. a flat image)
-            kp, ds = np.zeros((0, 2)), np.zeros((0, 256), bool)
+        kp, ds = _features(rgb2gray(np.asarray(img, np.float64)), kind, n_keypoints)
         if masks is not None and len(kp):
             keep = np.asarray(masks[k], bool)[kp[:, 0].astype(int), kp[:, 1].astype(int)]
             kp, ds = kp[keep], ds[keep]
