@@ -53,7 +53,7 @@ class RunSummary:
 
 class Runner:
     def __init__(self, config: RunConfig, executor=None, progress: bool = True, force: bool = False,
-                 retry_failed: bool = False):
+                 retry_failed: bool = False, check_methods: bool = True):
         from svrbench.datasets.registry import load_dataset
 
         from .executors import LocalProcessExecutor
@@ -78,17 +78,20 @@ class Runner:
         self.dataset_s = time.perf_counter() - t
         self.protocols = {p.name: p for p in map(load_protocol, config.protocols)}  # names or .toml paths
         self.protocol_hash = {n: digest(p.__dict__) for n, p in self.protocols.items()}
-        self._register_methods()
+        self._register_methods(check_methods)
 
-    def _register_methods(self) -> None:
-        """A registry of this run's own (built-ins, entry points, the config's external commands)."""
+    def _register_methods(self, check: bool) -> None:
+        """A registry of this run's own (built-ins, entry points, the config's external commands).
+        ``check``: build every method now, so an unknown id or bad option fails before anything runs
+        (the parent does; a worker builds only its task's method, so one method cannot break others)."""
         from svrbench.methods.registry import Registry
 
         self.registry = Registry()
         for m in self.cfg.methods:
             if m.external is not None:
                 self.registry.register_external(m.id, dict(m.external))
-            self.registry.get(m.id, **m.options)  # fails early, with a did-you-mean, on unknown ids
+            if check:
+                self.registry.get(m.id, **m.options)  # fails early, with a did-you-mean, on unknown ids
 
     # ---- planning ------------------------------------------------------------------------------
     def _input_hash(self, item) -> str:
@@ -287,7 +290,7 @@ def _run_in_worker(cfg: RunConfig, task: Task) -> list[dict]:
     """Entry point of a worker process: a Runner for this config (built once per process), one task."""
     global _WORKER_RUNNER
     if _WORKER_RUNNER is None or _WORKER_RUNNER.cfg != cfg:
-        _WORKER_RUNNER = Runner(cfg, executor=InlineExecutor(), progress=False)
+        _WORKER_RUNNER = Runner(cfg, executor=InlineExecutor(), progress=False, check_methods=False)
     return _WORKER_RUNNER._task(task)
 
 

@@ -136,6 +136,21 @@ def test_unknown_method_fails_before_running(tmp_path, capsys):
     assert not (tmp_path / "out" / "records").exists()
 
 
+def test_a_worker_builds_only_its_own_method(tmp_path):
+    """Workers skip the up-front check, so a method that cannot be built fails its own tasks only."""
+    from svrbench.bench.runner import Runner
+
+    cfg = load_config(write_config(tmp_path, '[[methods]]\nid = "oracle"\n[[methods]]\nid = "elipsoid"\n'))
+    with pytest.raises(InputError, match="did you mean"):
+        Runner(cfg, executor=InlineExecutor(), progress=False)
+    r = Runner(cfg, executor=InlineExecutor(), progress=False, check_methods=False)
+    tasks, _ = r.plan()
+    by_method = {}
+    for t in tasks:
+        by_method.setdefault(t.method.id, []).extend(rec["status"] for rec in r._task(t))
+    assert set(by_method["oracle"]) == {"ok"} and set(by_method["elipsoid"]) == {"failed"}
+
+
 @pytest.mark.parametrize("name", ["default.toml", "one2345.toml"])
 def test_shipped_run_configs_load_and_name_known_methods(name):
     from pathlib import Path
