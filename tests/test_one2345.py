@@ -58,6 +58,9 @@ def test_elevation_error_norms_and_bad_input():
     assert n == 6 * 20 and l1 >= l2 > 0  # 3 starts x 2 reprojections, every point in every view
     with pytest.raises(InputError, match="three views"):
         estimate_elevation([{0: (1.0, 2.0), 1: (3.0, 4.0)}])
+    # a non-finite keypoint costs the same at every candidate: the estimate does not move
+    noisy = tracks + [{0: (float("nan"), 5.0), 1: (6.0, 7.0), 2: (8.0, float("inf")), 3: (1.0, 1.0)}]
+    assert estimate_elevation(noisy).elevation_deg == estimate_elevation(tracks).elevation_deg == 10.0
     with pytest.raises(InputError, match="norm"):
         estimate_elevation(tracks, norm="l3")
 

@@ -35,7 +35,9 @@ NORMS = ("l2", "l1")
 
 @dataclass(frozen=True)
 class ElevationEstimate:
-    """``elevation_deg`` of the input view; ``curve``: (candidate deg, mean L1 px error) searched."""
+    """``elevation_deg`` of the input view; ``error_px`` its reprojection error (px, summed per-term
+    means, module doc); ``curve``: every (candidate deg, error px) searched; ``n_observations``:
+    reprojected points at the estimate."""
 
     elevation_deg: float
     error_px: float
@@ -49,14 +51,18 @@ def projection_matrix(cam: Camera) -> np.ndarray:
 
 
 def triangulate(p_a: np.ndarray, p_b: np.ndarray, x_a: np.ndarray, x_b: np.ndarray) -> np.ndarray:
-    """Linear (DLT) triangulation: 3x4 projections, pixels (N,2) each -> world points (N,3)."""
+    """Linear (DLT) triangulation: 3x4 projections, pixels (N,2) each -> world points (N,3); NaN rows
+    for non-finite pixels."""
     x_a, x_b = np.asarray(x_a, np.float64), np.asarray(x_b, np.float64)
-    rows = np.stack([x_a[:, :1] * p_a[2] - p_a[0], x_a[:, 1:2] * p_a[2] - p_a[1],
-                     x_b[:, :1] * p_b[2] - p_b[0], x_b[:, 1:2] * p_b[2] - p_b[1]], axis=1)  # (N,4,4)
-    _, _, vt = np.linalg.svd(rows)
-    h = vt[:, -1]
-    w = np.where(np.abs(h[:, 3:]) > 1e-300, h[:, 3:], 1e-300)
-    return h[:, :3] / w
+    with np.errstate(invalid="ignore"):  # inf * 0 in a row that is dropped below
+        rows = np.stack([x_a[:, :1] * p_a[2] - p_a[0], x_a[:, 1:2] * p_a[2] - p_a[1],
+                         x_b[:, :1] * p_b[2] - p_b[0], x_b[:, 1:2] * p_b[2] - p_b[1]], axis=1)  # (N,4,4)
+    ok = np.isfinite(rows).all(axis=(1, 2))
+    out = np.full((len(rows), 3), np.nan)
+    if ok.any():
+        h = np.linalg.svd(rows[ok])[2][:, -1]
+        out[ok] = h[:, :3] / np.where(np.abs(h[:, 3:]) > 1e-300, h[:, 3:], 1e-300)
+    return out
 
 
 def _project(p: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -85,7 +91,8 @@ def reprojection_error(cams: Sequence[Camera], tracks: Tracks, norm: str = "l2")
             xa, xb, xc = (np.array([t[k] for t in shared], np.float64) for k in (a, b, c))
             d = _project(ps[c], triangulate(ps[a], ps[b], xa, xb)) - xc
             err = np.abs(d).sum(1) if norm == "l1" else np.linalg.norm(d, axis=1)
-            err = np.where(np.isfinite(err), err, 4.0 * max(cams[c].width, cams[c].height))  # behind a camera
+            # a point behind a camera, or a non-finite keypoint: a fixed penalty (the same for every candidate)
+            err = np.where(np.isfinite(err), err, 4.0 * max(cams[c].width, cams[c].height))
             total += float(err.mean())
             n += len(shared)
     return (total if n else float("inf")), n
