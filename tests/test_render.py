@@ -94,9 +94,15 @@ def test_depth_and_normal_are_analytic_on_a_sphere(sphere_scene):
 @pytest.mark.parametrize("elevation", [90.0, -90.0])
 def test_polar_cameras_give_valid_images(sphere_scene, elevation):
     cam = Camera(elevation, 0.0, 3.0, width=32, height=32)
-    r = sphere_scene.render(cam, spp=4, outputs=("rgb", "alpha", "depth"))
+    r = sphere_scene.render(cam, spp=4, outputs=("rgb", "alpha", "depth", "mask"))
     assert r.nan_count == 0 and np.isfinite(r.rgb_linear).all()
     assert r.alpha[16, 16] == pytest.approx(1.0) and r.depth[16, 16] == pytest.approx(2.5, abs=1e-2)
+    # the pixel-centre mask: the sphere of radius 0.5 at distance 3 spans atan(0.5 / sqrt(8.75)) each side
+    f = cam.focal_px
+    u = np.arange(32) + 0.5 - 16
+    ang = np.arctan(np.hypot(u[None, :], u[:, None]) / f)
+    inside, outside = ang < math.asin(0.5 / 3.0) - 0.01, ang > math.asin(0.5 / 3.0) + 0.01
+    assert r.mask.dtype == bool and r.mask[inside].all() and not r.mask[outside].any()
 
 
 def test_camera_inside_bbox_is_an_input_error(sphere_scene):
@@ -111,6 +117,8 @@ def test_size_limits(sphere_scene):
         sphere_scene.render(Camera(0.0, 0.0, 3.0, width=4096, height=4096), spp=1)
     with pytest.raises(InputError, match="spp"):
         sphere_scene.render(Camera(0.0, 0.0, 3.0, width=8, height=8), spp=0)
+    m = sphere_scene.render(Camera(0.0, 0.0, 3.0, fov_deg=10, width=1, height=1), outputs=("mask",))
+    assert m.mask.shape == (1, 1) and m.mask[0, 0] and m.rgb_srgb is None and m.alpha is None
 
 
 @pytest.mark.parametrize("metallic,roughness", [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0)])
