@@ -72,6 +72,9 @@ class One2345OracleMethod:
             raise MethodFailed("one2345-oracle: needs the GT mesh (context.gt_path is not set)")
         if view.camera is None:
             raise MethodFailed("one2345-oracle: needs the input view's camera")
+        if view.camera.width != view.camera.height:
+            raise MethodFailed("one2345-oracle: needs a square input view (Zero123 works on 256x256), got "
+                               f"{view.camera.width}x{view.camera.height}")
         sw = Stopwatch()
         c0 = view.camera
         gt = load_mesh(ctx.gt_path, ctx.gt_frame)
