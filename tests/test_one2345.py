@@ -113,17 +113,8 @@ def test_feature_tracks_follow_a_known_shift(kind):
 
 
 @pytest.fixture(scope="module")
-def chair(tmp_path_factory):
-    from svrbench.datasets import synthetic
-    from svrbench.datasets.views import render_reference_view
-
-    cache = tmp_path_factory.mktemp("cache")
-    try:
-        synthetic.generate_synthetic(synthetic.synthetic_dir(0, cache), seed=0, view_fn=render_reference_view)
-    except Exception as e:  # no GL context on this machine
-        pytest.skip(f"rasteriser unavailable: {type(e).__name__}: {e}")
-    ds = synthetic.load_synthetic(0, cache)
-    return ds, next(i for i in ds.items() if i.id == "chair_00")
+def chair(synthetic_raster):
+    return synthetic_raster, next(i for i in synthetic_raster.items() if i.id == "chair_00")
 
 
 def test_one2345_oracle_end_to_end_and_the_cost_of_a_wrong_elevation(chair, tmp_path):

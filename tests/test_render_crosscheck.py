@@ -32,14 +32,9 @@ def test_mitsuba_alpha_matches_raster_mask(shared_data, rel, frame, cam):
 
 
 @pytest.fixture(scope="module")
-def synthetic_items(tmp_path_factory):
+def synthetic_items(synthetic_raster):
     """The synthetic set's GLBs and GT cameras (reference images rasterised: they play no part here)."""
-    from svrbench.datasets import synthetic
-    from svrbench.datasets.views import render_reference_view
-
-    cache = tmp_path_factory.mktemp("cache")
-    synthetic.generate_synthetic(synthetic.synthetic_dir(0, cache), seed=0, view_fn=render_reference_view)
-    return synthetic.load_synthetic(0, cache).items()
+    return synthetic_raster.items()
 
 
 def _raster_or_skip():
