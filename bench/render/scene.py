@@ -48,9 +48,9 @@ DEFAULT_SPP = 32  # from bench_render.py (b): ~36.5-37 dB vs 1024 spp at 256^2, 
 MAX_IMAGE_SIDE = 2048
 MAX_SPP = 65536
 RADIANCE_CLAMP = 64.0
-SAMPLERS = ("independent", "multijitter", "grid")
 _SAMPLER_DICTS = {"independent": {"type": "independent"}, "multijitter": {"type": "multijitter"},
                   "grid": {"type": "stratified", "jitter": False}}
+SAMPLERS = tuple(_SAMPLER_DICTS)
 
 
 _DISPATCH_GUARDS: dict = {}

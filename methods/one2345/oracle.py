@@ -84,7 +84,8 @@ class One2345OracleMethod:
                                    "stand_ins": "views: GT renders; matcher: " + self.matcher + "; reconstructor: visual hull"}
         if self.elevation == "estimate":
             near_cams = [relative_camera(c0, dp, da) for dp, da in NEARBY_DELTAS]
-            near = [raster.render(c, outputs=("rgb", "mask", "depth")) for c in near_cams]
+            wanted = ("depth",) if self.matcher == "oracle" else ("rgb", "mask")  # what the matcher reads
+            near = [raster.render(c, outputs=wanted) for c in near_cams]
             sw.lap("render")
             if self.matcher == "oracle":
                 tracks = oracle_tracks(gt.vertices, gt.faces, near_cams, [o.depth for o in near], seed=ctx.seed)
