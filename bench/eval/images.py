@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from svrbench.bench.core.paths import safe_name
 from svrbench.bench.eval.protocol import ImageSpec, Protocol
 
 BACKGROUNDS = {"white": (1.0, 1.0, 1.0), "black": (0.0, 0.0, 0.0)}
@@ -78,7 +79,7 @@ def _gt_views(item, rig, cams, spec, reference_view, gt_scene, cache: Path | Non
         rgb, alpha, mask = _reference_rgba(item, reference_view)
         return [(_prepare(rgb, alpha, spec) if need_rgb else None, mask)]
     passname = "rgb-mask" if need_rgb else "mask"
-    key = cache / f"{item.id}-{rig}-{spec.size}-{spec.spp}-{passname}.npz" if cache else None
+    key = cache / (safe_name(f"{item.id}-{rig}-{spec.size}-{spec.spp}-{passname}") + ".npz") if cache else None
     if key is not None and key.exists():
         with np.load(key) as z:
             return list(zip(z["rgb"] if need_rgb else [None] * len(z["mask"]), z["mask"]))

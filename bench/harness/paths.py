@@ -5,51 +5,17 @@ Every file the harness writes under a run folder (records, work dirs, logs, cach
 :func:`safe_name`, a reversible escaping into one file-name component, and the joined path is checked
 (symlinks resolved) to lie inside the run folder.
 
-``safe_name``: the characters ``A-Z a-z 0-9 _ - . + = , @`` stay as they are, every other byte of the
-UTF-8 text becomes ``%XX`` (upper-case hex), and a leading ``.`` becomes ``%2E`` (so ``.``, ``..`` and
-hidden names are ordinary names). :func:`unsafe_name` inverts it. A name whose escaped form exceeds
-:data:`MAX_NAME` characters keeps its first 100 escaped characters plus ``~`` and 16 hex digits of the
-sha256 of the name (not reversible, still distinct). The empty name is refused.
+``safe_name`` and ``unsafe_name`` live in :mod:`svrbench.bench.core.paths` (the render cache uses them too).
 """
 
 from __future__ import annotations
 
 import errno
-import hashlib
 import os
 from pathlib import Path
 
 from svrbench.bench.core.errors import InputError
-
-MAX_NAME = 200  # characters of an escaped component (file systems allow 255 bytes)
-_SAFE = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-.+=,@")
-
-
-def safe_name(name: str) -> str:
-    """One file-name component for ``name`` (see the module docstring); InputError for the empty name."""
-    name = str(name)
-    if not name:
-        raise InputError("name", "an empty name cannot name a file (a method label, protocol name or item id)")
-    raw = name.encode("utf-8", "surrogatepass")
-    out = "".join(chr(b) if b in _SAFE and not (i == 0 and b == 0x2E) else f"%{b:02X}" for i, b in enumerate(raw))
-    if len(out) > MAX_NAME:
-        cut = out[:100]
-        k = cut.find("%", len(cut) - 2)  # never split an %XX escape
-        out = (cut[:k] if k != -1 else cut) + "~" + hashlib.sha256(raw).hexdigest()[:16]
-    return out
-
-
-def unsafe_name(component: str) -> str:
-    """The name :func:`safe_name` escaped into ``component`` (not for hashed long names)."""
-    out, i, b = bytearray(), 0, component.encode("ascii")
-    while i < len(b):
-        if b[i] == 0x25:
-            out.append(int(b[i + 1:i + 3], 16))
-            i += 3
-        else:
-            out.append(b[i])
-            i += 1
-    return out.decode("utf-8", "surrogatepass")
+from svrbench.bench.core.paths import MAX_NAME, safe_name, unsafe_name  # noqa: F401 (re-exported)
 
 
 def confine(root: Path, path: Path) -> Path:

@@ -1,6 +1,6 @@
 """Init vs adapted, per object: ``.venv/bin/python bench/perf/metta_experiment.py --item ID [...]``.
 
-Runs one MeTTA variant on one synthetic-set item (one object per process, so the recorded peak
+Runs one MeTTA variant on one dataset item (``--dataset synthetic`` or ``--dataset gso --root DIR``) (one object per process, so the recorded peak
 RSS is that object's), then evaluates the stage-1 init mesh and the adapted mesh against the GT
 with the ``onet`` protocol's normalisation (GT bbox centred, longest side 1, no alignment; both
 meshes are in the GT's world frame) and reports F-score at 0.05 (percent) and Chamfer-L1. One JSON
@@ -38,7 +38,7 @@ def _scores(mesh_path, gt_path, gt_frame, protocol) -> dict:
 def main(argv=None) -> int:
     import torch
 
-    from svrbench.datasets.synthetic import load_synthetic
+    from svrbench.datasets import load_dataset
     from svrbench.methods._output import write_mesh_glb
     from svrbench.methods.base import MethodContext
     from svrbench.bench.core.errors import MethodFailed
@@ -46,6 +46,9 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--item", required=True)
+    ap.add_argument("--dataset", default="synthetic")
+    ap.add_argument("--root", default=None, help="dataset root (gso, folder)")
+    ap.add_argument("--tag", default="", help="free label copied into the output row")
     ap.add_argument("--variant", default="metta-noprior")
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--init", default="hull1v")
@@ -59,25 +62,26 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    ds = load_synthetic(0)
+    ds = load_dataset(a.dataset, **({"root": a.root} if a.root else {}))
     items = {it.id: it for it in ds.items()}
     if a.item not in items:
         print(f"unknown item {a.item!r}; known: {', '.join(sorted(items))}", file=sys.stderr)
         return 2
     it = items[a.item]
     view = ds.reference_view(it)
-    work = Path(a.work) / a.variant / a.init / (it.id + "".join(f"_{x}" for x in a.set + a.init_opt))
+    work = Path(a.work) / a.dataset / a.variant / a.init / (it.id + "".join(f"_{x}" for x in a.set + a.init_opt))
     overrides = {k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in a.set)}
     init_opts = {k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in a.init_opt)}
     m = MettaMethod(id=a.variant, preset=a.preset, init=a.init, iterations=a.iterations, export_obj=True,
                     overrides=overrides, init_options=init_opts)
     ctx = MethodContext(seed=0, gt_path=it.gt_path, gt_frame=it.gt_frame, options={"item_id": it.id})
     prot = _protocol()
-    row: dict = {"item": it.id, "category": it.category, "variant": a.variant, "init": a.init, "preset": a.preset,
+    row: dict = {"tag": a.tag, "dataset": a.dataset, "item": it.id, "category": it.category, "variant": a.variant, "init": a.init, "preset": a.preset,
                  "overrides": overrides, "init_options": init_opts}
     init = m.init.predict(view, work, ctx)
     init_path = write_mesh_glb(work / "init.glb", init.vertices, init.faces)
     row["init_scores"] = _scores(init_path, it.gt_path, it.gt_frame, prot)
+    row["init_mesh"] = str(init_path)
     t0 = time.perf_counter()
     try:
         rec = m.reconstruct(view, work, ctx)
@@ -90,7 +94,7 @@ def main(argv=None) -> int:
                    stopped=mt["stopped"], fit=mt["fit"], init_camera=mt["init_camera"], camera=mt["camera"],
                    gt_camera={"elevation": view.camera.elevation, "azimuth": view.camera.azimuth,
                               "radius": view.camera.radius},
-                   adapted_scores=_scores(rec.mesh_path, it.gt_path, it.gt_frame, prot),
+                   mesh=str(rec.mesh_path), adapted_scores=_scores(rec.mesh_path, it.gt_path, it.gt_frame, prot),
                    trace_scores=[{"label": t.label, "elapsed_s": t.elapsed_s,
                                   **_scores(t.mesh_path, it.gt_path, it.gt_frame, prot)} for t in rec.trace])
     line = json.dumps(row)

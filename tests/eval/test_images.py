@@ -119,3 +119,19 @@ def test_oracle_scores_the_same_under_blend_and_hard_reference_protocols(case, s
 
     assert psnr["blend"] > 30.0, psnr
     assert abs(psnr["hard"] - psnr["blend"]) < 1.5, psnr
+
+
+def test_gt_render_cache_stays_in_its_folder_for_a_hostile_item_id(case, tmp_path):
+    import dataclasses
+
+    item, d = case
+    hostile = dataclasses.replace(item, id="../../escaped/x")
+    proto = parse_protocol({**PROTO, "image": {**PROTO["image"], "rigs": ["syncdreamer_16"], "metrics": ["mask_iou"]}},
+                           "tiny.toml")
+    cache = tmp_path / "run" / "cache"
+    res = evaluate_images(item.gt_path, "y-up", hostile, proto, plan_protocol(proto, textured_gt=False),
+                          np.eye(4), RefView(item), cache_dir=cache)
+    assert res.metrics["mask_iou"]["syncdreamer_16"] == 1.0
+    written = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert written and all(cache in p.parents for p in written)
+    assert not (tmp_path / "escaped").exists()

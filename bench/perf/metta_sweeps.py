@@ -1,0 +1,132 @@
+"""MeTTA experiments of issue 11 as job lists: ``.venv/bin/python bench/perf/metta_sweeps.py SWEEP [-j N]``.
+
+Sweeps (each job is one ``metta_experiment.py`` process, one object; rows appended to
+``--out``, default ``/tmp/metta-sweeps/SWEEP.jsonl``; jobs whose tag is already there are skipped,
+so an interrupted sweep resumes):
+
+- ``table1``: the paper's Table 1 analogue. ``gt-perturbed`` init (hull1v mesh, GT viewpoint plus a
+  perturbation of d degrees on elevation *and* azimuth, d in -15, -10, -5, 5, 10, 15), with and
+  without self-calibration (``camera.lr_deg = 0``), plus the unperturbed run of each.
+- ``init``: initialisation ablation (the paper's Fig. 4 and Fig. 6): ellipsoid, hull1v, the learned
+  base model (``occnet-procedural-ours``) and gt-perturbed (d = 0), each with and without the radius
+  pre-optimisation (``camera.pre_iters = 0``).
+- ``iters``: error against run time: 50, 100, 200, 400, 800 iterations at tet grids 24 and 32.
+- ``ood``: the out-of-distribution repair claim: base-model init, then adaptation, on GSO objects.
+
+Every job fixes the iteration count and switches the time budget off (``optim.time_budget_s = 0``)
+so the result does not depend on how loaded the machine is; wall time is recorded per row.
+``summarise SWEEP`` prints the Markdown tables written to ``bench/perf/results/metta_sweeps.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from _common import REPO, RESULTS, SHARED_DATA
+
+EXPERIMENT = Path(__file__).with_name("metta_experiment.py")
+VARIANT = "metta-views-degraded"
+T1_ITEMS = [("synthetic", "chair_00"), ("gso", "My_First_Rolling_Lion")]
+INIT_ITEMS = [("synthetic", "chair_00"), ("gso", "Cole_Hardware_Mug_Classic_Blue")]
+ITER_ITEM = ("synthetic", "table_00")
+OOD_ITEMS = ["Air_Hogs_Wind_Flyers_Set_Airplane_Red", "Chelsea_lo_fl_rdheel_zAQrnhlEfw8",
+             "Cole_Hardware_Mug_Classic_Blue", "HyperX_Cloud_II_Headset_Red", "My_First_Rolling_Lion",
+             "Threshold_Porcelain_Teapot_White", "Weisshai_Great_White_Shark", "SHAPE_SORTER"]
+PERTURBATIONS = (-15, -10, -5, 5, 10, 15)
+NO_BUDGET = ["--set", "optim.time_budget_s=0"]
+
+
+def _job(tag, dataset, item, variant=VARIANT, init="hull1v", sets=(), init_opts=(), iterations=None):
+    argv = ["--tag", tag, "--dataset", dataset, "--item", item, "--variant", variant, "--init", init, *NO_BUDGET]
+    if dataset == "gso":
+        argv += ["--root", str(SHARED_DATA / "gso")]
+    for s in sets:
+        argv += ["--set", s]
+    for s in init_opts:
+        argv += ["--init-opt", s]
+    if iterations:
+        argv += ["--iterations", str(iterations)]
+    return tag, argv
+
+
+def jobs(sweep: str) -> list[tuple[str, list[str]]]:
+    out = []
+    if sweep == "table1":
+        for ds, item in T1_ITEMS:
+            out.append(_job(f"{item}|d=0|calib", ds, item, init="gt-perturbed"))
+            for d in PERTURBATIONS:
+                opts = (f"d_elev={d}", f"d_azim={d}")
+                out.append(_job(f"{item}|d={d}|calib", ds, item, init="gt-perturbed", init_opts=opts))
+                out.append(_job(f"{item}|d={d}|nocalib", ds, item, init="gt-perturbed", init_opts=opts,
+                                sets=("camera.lr_deg=0.0",)))
+    elif sweep == "init":
+        for ds, item in INIT_ITEMS:
+            for init in ("ellipsoid", "hull1v", "occnet-procedural-ours", "gt-perturbed"):
+                for pre in (True, False):
+                    sets = () if pre else ("camera.pre_iters=0",)
+                    out.append(_job(f"{item}|{init}|{'pre' if pre else 'nopre'}", ds, item, init=init, sets=sets))
+    elif sweep == "iters":
+        ds, item = ITER_ITEM
+        for res in (24, 32):
+            for n in (50, 100, 200, 400, 800):
+                out.append(_job(f"{item}|grid={res}|iters={n}", ds, item, sets=(f"grid.resolution={res}",),
+                                iterations=n))
+    elif sweep == "ood":
+        for item in OOD_ITEMS:
+            for variant in ("metta-noprior", VARIANT):
+                out.append(_job(f"{item}|{variant}", "gso", item, variant=variant, init="occnet-procedural-ours"))
+    else:
+        raise SystemExit(f"unknown sweep {sweep!r}: table1, init, iters, ood")
+    return out
+
+
+def _done(path: Path) -> set[str]:
+    if not path.exists():
+        return set()
+    return {json.loads(line)["tag"] for line in path.read_text().splitlines() if line.strip()}
+
+
+def run(sweep: str, out: Path, parallel: int, threads: int) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    todo = [(t, a) for t, a in jobs(sweep) if t not in _done(out)]
+    print(f"{sweep}: {len(todo)} jobs to run -> {out}", flush=True)
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+
+    def one(job):
+        tag, argv = job
+        cmd = [sys.executable, str(EXPERIMENT), *argv, "--threads", str(threads), "--out", str(out),
+               "--work", str(out.parent / f"work-{out.stem}")]
+        p = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True)
+        msg = "ok" if p.returncode == 0 else f"rc={p.returncode}: {p.stderr.strip().splitlines()[-1:]}"
+        print(f"  {tag}: {msg}", flush=True)
+
+    with ThreadPoolExecutor(parallel) as ex:
+        list(ex.map(one, todo))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("sweep", help="table1 | init | iters | ood | summarise")
+    ap.add_argument("what", nargs="?", help="for summarise: the sweep")
+    ap.add_argument("-j", "--parallel", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=None)
+    a = ap.parse_args(argv)
+    if a.sweep == "summarise":
+        from metta_sweeps_summary import summarise  # noqa: PLC0415 (a sibling script)
+
+        sweep = a.what or "table1"
+        print(summarise(sweep, a.out or Path(f"/tmp/metta-sweeps/{sweep}.jsonl")))
+        return 0
+    run(a.sweep, a.out or Path(f"/tmp/metta-sweeps/{a.sweep}.jsonl"), a.parallel, a.threads)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

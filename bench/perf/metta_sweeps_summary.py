@@ -1,0 +1,112 @@
+"""Markdown tables from the rows of ``metta_sweeps.py`` (``metta_sweeps.py summarise SWEEP``)."""
+
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+
+from metta_experiment import _protocol, _scores
+
+
+def _rows(path: Path) -> list[dict]:
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def _wrap(a: float) -> float:
+    return (a + 180.0) % 360.0 - 180.0
+
+
+def _view_err(r: dict) -> float:
+    """Angular viewpoint error (degrees): elevation and azimuth differences, combined as a 2-norm."""
+    c, g = r["camera"], r["gt_camera"]
+    return (( c["elevation"] - g["elevation"]) ** 2 + _wrap(c["azimuth"] - g["azimuth"]) ** 2) ** 0.5
+
+
+def _init_view_err(r: dict) -> float:
+    c, g = r["init_camera"], r["gt_camera"]
+    return ((c["elevation"] - g["elevation"]) ** 2 + _wrap(c["azimuth"] - g["azimuth"]) ** 2) ** 0.5
+
+
+def _mean(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.fmean(xs) if xs else float("nan")
+
+
+def table1(rows: list[dict]) -> str:
+    prot = _protocol()
+    by = {r["tag"]: r for r in rows if r.get("status") == "ok"}
+    items = sorted({t.split("|")[0] for t in by})
+    lines = ["| item | self-calibration | n | Chamfer-L1 vs d=0 result | F@0.05 vs d=0 result | F@0.05 vs GT "
+             "| view error init -> final (deg) |", "|---|---|---|---|---|---|---|"]
+    overall = {"calib": [], "nocalib": []}
+    for item in items:
+        ref = by.get(f"{item}|d=0|calib")
+        if ref is None:
+            continue
+        for mode in ("nocalib", "calib"):
+            rs = [r for t, r in by.items() if t.startswith(item + "|") and t.endswith("|" + mode)
+                  and "|d=0|" not in t]
+            if not rs:
+                continue
+            vs_ref = [_scores(r["mesh"], ref["mesh"], "y-up", prot) for r in rs]
+            row = (_mean([s["chamfer_l1"] for s in vs_ref]), _mean([s["f005"] for s in vs_ref]),
+                   _mean([r["adapted_scores"]["f005"] for r in rs]), _mean([_init_view_err(r) for r in rs]),
+                   _mean([_view_err(r) for r in rs]))
+            overall[mode].append((len(rs), row))
+            lines.append(f"| {item} | {'with' if mode == 'calib' else 'without'} | {len(rs)} | {row[0]:.4f} "
+                         f"| {row[1]:.1f} | {row[2]:.1f} | {row[3]:.1f} -> {row[4]:.1f} |")
+        lines.append(f"| {item} | reference (d = 0, with) | 1 | - | - | {ref['adapted_scores']['f005']:.1f} "
+                     f"| {_init_view_err(ref):.1f} -> {_view_err(ref):.1f} |")
+    return "\n".join(lines)
+
+
+def init(rows: list[dict]) -> str:
+    lines = ["| item | init | radius pre-opt | F@0.05 init -> adapted | Chamfer-L1 init -> adapted | view error "
+             "(deg) | s |", "|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: r["tag"]):
+        if r.get("status") != "ok":
+            lines.append(f"| {r['item']} | {r['init']} | | failed: {r.get('reason', '')[:60]} | | | |")
+            continue
+        item, init, pre = r["tag"].split("|")
+        a, b = r["init_scores"], r["adapted_scores"]
+        lines.append(f"| {item} | {init} | {'yes' if pre == 'pre' else 'no'} | {a['f005']:.1f} -> {b['f005']:.1f} "
+                     f"| {a['chamfer_l1']:.4f} -> {b['chamfer_l1']:.4f} | {_view_err(r):.1f} | {r['total_s']:.0f} |")
+    return "\n".join(lines)
+
+
+def iters(rows: list[dict]) -> str:
+    lines = ["| grid | iterations | F@0.05 | Chamfer-L1 | adapt s | total s | peak RSS MB |", "|---|---|---|---|---|---|---|"]
+    ok = [r for r in rows if r.get("status") == "ok"]
+    for r in sorted(ok, key=lambda r: (int(r["tag"].split("grid=")[1].split("|")[0]), r["iterations"])):
+        grid = r["tag"].split("grid=")[1].split("|")[0]
+        lines.append(f"| {grid} | {r['iterations']} | {r['adapted_scores']['f005']:.1f} "
+                     f"| {r['adapted_scores']['chamfer_l1']:.4f} | {r['timings']['adapt_s']:.0f} | {r['total_s']:.0f} "
+                     f"| {r['peak_rss_mb']:.0f} |")
+    if ok:
+        lines.append(f"| init ({ok[0]['init']}) | 0 | {ok[0]['init_scores']['f005']:.1f} "
+                     f"| {ok[0]['init_scores']['chamfer_l1']:.4f} | | | |")
+    return "\n".join(lines)
+
+
+def ood(rows: list[dict]) -> str:
+    lines = ["| object | variant | F@0.05 init -> adapted | Chamfer-L1 init -> adapted | s | peak RSS MB |",
+             "|---|---|---|---|---|---|"]
+    wins = {}
+    for r in sorted(rows, key=lambda r: r["tag"]):
+        if r.get("status") != "ok":
+            lines.append(f"| {r['item']} | {r['variant']} | failed: {r.get('reason', '')[:60]} | | | |")
+            continue
+        a, b = r["init_scores"], r["adapted_scores"]
+        w = wins.setdefault(r["variant"], [0, 0])
+        w[0] += b["f005"] > a["f005"]
+        w[1] += 1
+        lines.append(f"| {r['item']} | {r['variant']} | {a['f005']:.1f} -> {b['f005']:.1f} "
+                     f"| {a['chamfer_l1']:.4f} -> {b['chamfer_l1']:.4f} | {r['total_s']:.0f} | {r['peak_rss_mb']:.0f} |")
+    lines.append("")
+    lines += [f"- {v}: adapted beats init (F@0.05) on {w[0]}/{w[1]} objects" for v, w in sorted(wins.items())]
+    return "\n".join(lines)
+
+
+def summarise(sweep: str, path: Path) -> str:
+    return {"table1": table1, "init": init, "iters": iters, "ood": ood}[sweep](_rows(path))
