@@ -30,6 +30,7 @@ DATASETS: Registry[str] = Registry("dataset", {  # name -> "module:Class", impor
     "synthetic": "svrbench.datasets.synthetic:SyntheticDataset",
     "folder": "svrbench.datasets.folder:FolderDataset",
     "gso": "svrbench.datasets.gso:GSODataset",
+    "pix3d": "svrbench.datasets.pix3d:Pix3DDataset",
 })
 
 

@@ -1,0 +1,57 @@
+"""What a dataset loader declares about its data: a frozen :class:`DatasetSpec` per loader module.
+
+``frame`` is the frame spec (:mod:`svrbench.bench.core.frames`) of the GT meshes as the dataset ships
+them; loaders put it on every item (``Item.gt_frame``) so the mesh is converted once, at load.
+``licence`` names the data's licence and ``attribution`` the line to keep in anything published from it;
+``source`` says where the format facts were read (repository, file).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from svrbench.bench.core.errors import InputError
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    name: str
+    version: str
+    frame: str
+    licence: str
+    attribution: str
+    homepage: str
+    source: str
+    layout: str
+
+    def __post_init__(self):
+        from svrbench.bench.core.frames import frame_matrix
+
+        frame_matrix(self.frame)  # a bad frame spec fails at import, not on the first item
+        for k in ("name", "version", "licence", "attribution"):
+            if not str(getattr(self, k)).strip():
+                raise InputError(f"dataset spec {self.name!r}", f"{k} is empty")
+
+
+def item_error(where: object, problem: str) -> str:
+    """The one-line error text an item carries in ``meta["error"]`` (the runner fails that item only)."""
+    return str(InputError(where, problem))
+
+
+def seeded_item_camera(mesh_path, frame: str, key: str, seed: int, meta: dict):
+    """The seeded default reference camera of a GT mesh (render.reference.seeded_camera), or None with
+    ``meta["error"]`` set when the mesh cannot be read (that item fails, iteration goes on)."""
+    from svrbench.bench.render.reference import seeded_camera
+    from svrbench.datasets.views import mesh_vertices
+
+    try:
+        cam = seeded_camera(mesh_vertices(mesh_path, frame), key, seed)
+    except InputError as e:
+        meta["error"] = str(e)
+        return None
+    meta.setdefault("camera_source", "seeded-default")
+    meta.setdefault("view_source", "rendered-from-gt")
+    return cam
+
+
+__all__ = ["DatasetSpec", "item_error", "seeded_item_camera"]
