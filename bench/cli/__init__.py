@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reconstruct": ("svrbench.bench.cli.reconstruct", "run one method on one input"),
     "run": ("svrbench.bench.cli.run", "run a benchmark config (methods x items x protocols)"),
     "table": ("svrbench.bench.cli.table", "write CSV / Markdown / LaTeX tables and an HTML report for a run"),
+    "report": ("svrbench.bench.cli.report", "write the static HTML report of a run (renders, 3D viewer, figures)"),
     "render": ("svrbench.bench.cli.render", "render a mesh with a camera rig (mitsuba)"),
     "compare-images": ("svrbench.bench.cli.compare_images", "image metrics between two images"),
 }

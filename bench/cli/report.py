@@ -1,0 +1,70 @@
+"""``svrbench report RUN_DIR [--out DIR]``: the static multi-page HTML report of a run (opens from file://).
+
+Writes ``index.html`` (provenance, one sortable table per protocol, figures), a page per method and per item
+(input view, renders of the GT and every method on the same rig views, per-item metrics, a 3D viewer of
+the aligned meshes) into ``--out`` (default ``RUN_DIR/report``), with plotly's bundled JavaScript beside it.
+Thumbnails are cached there: a second report renders nothing new. Prints the index path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from svrbench.bench.core.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (holds records/ and run.json)")
+    parser.add_argument("--out", metavar="DIR", default=None, help="output folder (default RUN_DIR/report)")
+    parser.add_argument("--rig", default=None, help="rig of the thumbnail views (default syncdreamer_16)")
+    parser.add_argument("--views", type=int, default=None, help="rig views per mesh, evenly spaced (default 4)")
+    parser.add_argument("--size", type=int, default=None, help="thumbnail size in px (default 160)")
+    parser.add_argument("--align-protocol", default=None, metavar="NAME",
+                        help="protocol whose alignment places predictions in pictures (default: the first that aligns)")
+    parser.add_argument("--no-renders", action="store_true", help="no thumbnails")
+    parser.add_argument("--no-viewer", action="store_true", help="no 3D viewer")
+    parser.add_argument("--no-figures", action="store_true", help="no work-precision figures")
+
+
+def progress(iterable, desc: str, total: int):
+    """A tqdm bar on a terminal; otherwise one line per step on stderr."""
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        return tqdm(iterable, desc=desc, total=total, unit="item", file=sys.stderr)
+
+    def lines():
+        for i, x in enumerate(iterable, 1):
+            print(f"{desc}: {i}/{total} {x}", file=sys.stderr, flush=True)
+            yield x
+    return lines()
+
+
+def run(args: argparse.Namespace) -> int:
+    from svrbench.reports.pages import build_site
+    from svrbench.reports.run import load_run
+
+    if args.views is not None and not 0 <= args.views <= 64:
+        raise InputError("--views", f"must be between 0 and 64, got {args.views}")
+    if args.size is not None and not 16 <= args.size <= 1024:
+        raise InputError("--size", f"must be between 16 and 1024 px, got {args.size}")
+    if args.rig is not None:
+        from svrbench.bench.render.rigs import rig_spec
+
+        rig_spec(args.rig)  # unknown rig: InputError naming the known ones
+    run_data = load_run(args.run_dir)
+    out = Path(args.out) if args.out else Path(args.run_dir) / "report"
+    try:
+        res = build_site(run_data, out, renders=not args.no_renders, viewer=not args.no_viewer, rig=args.rig,
+                         views=args.views, size=args.size, align_protocol=args.align_protocol,
+                         figures=not args.no_figures, progress=progress)
+    except OSError as e:
+        raise InputError(out, f"cannot write the report: {e.strerror or e}") from e
+    for n in res["notes"]:
+        print(f"svrbench report: {n}", file=sys.stderr)
+    print(f"svrbench report: {res['pages']} pages, {res['rendered']} thumbnails rendered, {res['cached']} cached",
+          file=sys.stderr)
+    print(Path(res["index"]).resolve().as_uri())
+    return 0

@@ -1,0 +1,189 @@
+"""The meshes behind a run's records, for pictures: each item's GT and input view, each method's output
+mesh, and the similarity that takes it into the GT's frame as the protocol aligned it.
+
+The dataset is reopened from ``run.json``'s config (the same options the runner used); a method's mesh
+is ``work/<method>/<item>/<mesh file>`` (``reconstruction.json``). ``pred_to_gt`` (4,4) is rebuilt
+from the record: ``n_gt^-1 @ alignment.matrix @ n_pred`` with the protocol's normalisations of both meshes
+as loaded (the same composition as :func:`svrbench.bench.eval.geometry.evaluate_meshes`). Anything that
+cannot be found becomes a reason string, never an exception, so a report always renders.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from svrbench.bench.core.errors import SvrbenchError
+
+
+@dataclass(frozen=True)
+class Placed:
+    """A mesh file placed in the GT's canonical frame: ``path``, declared ``frame``, ``transform`` (4,4)
+    applied after loading; ``note`` says how it was placed (aligned under a protocol, or as written)."""
+
+    path: Path
+    frame: str
+    transform: np.ndarray
+    note: str
+
+
+def _resolve(run_dir: Path, work: Path, mesh_path: str) -> Path | None:
+    """The mesh file a reconstruction.json names: as written (absolute or relative to the working
+    directory), else by its name inside the task's work folder (runs are often moved)."""
+    p = Path(mesh_path)
+    for cand in (p, work / p.name, run_dir.parent / p):
+        if cand.is_file():
+            return cand
+    return None
+
+
+class RunMeshes:
+    """Lazy access to the GT items and method outputs of one run directory."""
+
+    def __init__(self, run_dir: str | Path, info=None):
+        self.run_dir = Path(run_dir)
+        self.info = info
+        self._items: dict | None = None
+        self._dataset = None
+        self.dataset_error: str | None = None
+
+    # ---- dataset ------------------------------------------------------------------------------
+    def _open(self) -> None:
+        if self._items is not None:
+            return
+        self._items = {}
+        if self.info is None:
+            self.dataset_error = "no run.json: the dataset (GT meshes, input views) is unknown"
+            return
+        try:
+            from svrbench.bench.harness.config import parse_config
+            from svrbench.datasets.registry import load_dataset
+
+            src = Path(self.info.config_path or "config.toml")
+            base = src.parent if src.is_absolute() or src.exists() else self.run_dir.parent
+            cfg = parse_config(dict(self.info.config), str(src), base)
+            ds = cfg.dataset
+            opts = dict(ds.options)
+            if ds.path:
+                opts["root"] = ds.path
+            if ds.frame:
+                opts["frame"] = ds.frame
+            opts.setdefault("seed", ds.seed)
+            self._dataset = load_dataset(ds.name, **opts)
+            self._items = {it.id: it for it in self._dataset.items()}
+        except (SvrbenchError, OSError, ValueError, KeyError, TypeError) as e:
+            self.dataset_error = f"dataset could not be reopened from run.json: {e}"
+
+    def item(self, item_id: str):
+        """The dataset :class:`~svrbench.datasets.base.Item`, or None (see :attr:`dataset_error`)."""
+        self._open()
+        return self._items.get(item_id)
+
+    def input_view(self, item_id: str):
+        """(View or None, reason): the method input of ``item_id`` as the runner gave it."""
+        it = self.item(item_id)
+        if it is None:
+            return None, self.dataset_error or f"item {item_id!r} is not in the dataset any more"
+        try:
+            return self._dataset.reference_view(it), ""
+        except (SvrbenchError, OSError, ValueError) as e:
+            return None, f"input view unavailable: {e}"
+
+    def gt(self, item_id: str) -> tuple[Placed | None, str]:
+        it = self.item(item_id)
+        if it is None:
+            return None, self.dataset_error or f"item {item_id!r} is not in the dataset any more"
+        if not Path(it.gt_path).is_file():
+            return None, f"GT mesh {it.gt_path} not found"
+        return Placed(Path(it.gt_path), it.gt_frame, np.eye(4), "ground truth"), ""
+
+    # ---- predictions --------------------------------------------------------------------------
+    def prediction(self, method: str, item_id: str, record=None, protocol=None) -> tuple[Placed | None, str]:
+        """The method's mesh in the GT frame; ``record`` (a harness Record) and ``protocol`` (a Protocol)
+        give the alignment; without them (or for a protocol without alignment) the mesh is placed as written."""
+        from svrbench.bench.harness.paths import run_path
+        from svrbench.bench.harness.records import ReconstructionInfo
+
+        try:
+            work = run_path(self.run_dir, "work", method, item_id)
+        except SvrbenchError as e:
+            return None, str(e)
+        rec = ReconstructionInfo.load(work / "reconstruction.json")
+        if rec is None:
+            return None, "no reconstruction.json (the method did not produce a mesh)"
+        path = _resolve(self.run_dir, work, rec.mesh_path)
+        if path is None:
+            return None, f"mesh file {rec.mesh_path} not found"
+        if record is None or protocol is None or not record.alignment:
+            why = "as written (no alignment)" if protocol is None or protocol.alignment is None else \
+                f"as written ({record.status if record is not None else 'no record'} under {protocol.name})"
+            return Placed(path, rec.frame, np.eye(4), why), ""
+        gt, why = self.gt(item_id)
+        if gt is None:
+            return Placed(path, rec.frame, np.eye(4), f"as written ({why})"), ""
+        try:
+            m = pred_to_gt(str(path), rec.frame, str(gt.path), gt.frame, protocol, record.alignment["matrix"])
+        except (SvrbenchError, OSError, ValueError, KeyError, TypeError) as e:
+            return Placed(path, rec.frame, np.eye(4), f"as written (alignment not rebuilt: {e})"), ""
+        return Placed(path, rec.frame, m, f"aligned as under {protocol.name}"), ""
+
+
+@lru_cache(maxsize=64)
+def _bounds(path: str, frame: str) -> np.ndarray:
+    from svrbench.bench.core.meshio import load_mesh
+
+    return load_mesh(path, frame).vertices
+
+
+def pred_to_gt(pred_path: str, pred_frame: str, gt_path: str, gt_frame: str, protocol, matrix) -> np.ndarray:
+    """(4,4): prediction as loaded -> GT as loaded, from the record's alignment ``matrix`` (normalised space)."""
+    from svrbench.bench.core.similarity import Similarity
+    from svrbench.bench.eval.normalize import normalization
+
+    nz = protocol.normalize
+    n_gt = normalization(_bounds(gt_path, gt_frame), nz.center, nz.scale, nz.size)
+    n_pred = n_gt if nz.apply == "gt" else normalization(_bounds(pred_path, pred_frame), nz.center, nz.scale, nz.size)
+    aligned = Similarity.from_matrix(np.asarray(matrix, float))
+    return (n_gt.similarity.inverse() @ aligned @ n_pred.similarity).matrix
+
+
+def apply(transform: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """``vertices`` (V,3) under the 4x4 ``transform``."""
+    t = np.asarray(transform, float)
+    return np.asarray(vertices, float) @ t[:3, :3].T + t[:3, 3]
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering on a grid, coarsened until at most ``max_faces`` triangles remain (for the
+    viewer: a picture, not a measurement). Degenerate and duplicate triangles are dropped."""
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    if len(f) <= max_faces:
+        return v, f
+    lo, hi = v.min(0), v.max(0)
+    ext = float((hi - lo).max()) or 1.0
+    res = 128
+    while res >= 4:
+        key = np.floor((v - lo) / ext * res).astype(np.int64)
+        _, inv = np.unique(key, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        nf = inv[f]
+        nf = nf[(nf[:, 0] != nf[:, 1]) & (nf[:, 1] != nf[:, 2]) & (nf[:, 0] != nf[:, 2])]
+        nf = np.unique(np.sort(nf, 1), axis=0, return_index=True)[1]
+        if len(nf) <= max_faces:
+            break
+        res = int(res * 0.8)
+    key = np.floor((v - lo) / ext * res).astype(np.int64)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    nv = np.zeros((len(counts), 3))
+    np.add.at(nv, inv, v)
+    nv /= counts[:, None]
+    nf = inv[f]
+    keep = (nf[:, 0] != nf[:, 1]) & (nf[:, 1] != nf[:, 2]) & (nf[:, 0] != nf[:, 2])
+    nf = nf[keep]
+    _, first = np.unique(np.sort(nf, 1), axis=0, return_index=True)
+    return nv, nf[np.sort(first)]

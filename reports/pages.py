@@ -1,0 +1,199 @@
+"""The pages of ``svrbench report`` (see :mod:`svrbench.reports.site` for the layout): the index, one page
+per method and one per item, with thumbnails (:mod:`svrbench.reports.thumbs`) and the 3D viewer data
+(aligned meshes, decimated, in the GT's canonical frame: +Y up, shown as plotly (x, -z, y): a rotation,
+not a reflection, so handedness is kept and +Y points up on screen)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Callable, Iterable, Mapping
+
+import numpy as np
+
+from svrbench.bench.core.errors import SvrbenchError
+from svrbench.reports.run import Row, Run
+from svrbench.reports.site import VIEWER_FACES, method_colours, page_name, results_view, table_view
+
+
+def _protocols(names: Iterable[str]) -> dict:
+    from svrbench.bench.eval.protocol import load_protocol
+
+    out = {}
+    for n in names:
+        try:
+            out[n] = load_protocol(n)
+        except (SvrbenchError, OSError, ValueError):
+            out[n] = None
+    return out
+
+
+def _display_protocol(protocols: Mapping, wanted: str | None) -> str | None:
+    """The protocol whose alignment places meshes in pictures: ``wanted``, else the first that aligns."""
+    if wanted is not None:
+        return wanted if wanted in protocols else None
+    for n, p in sorted(protocols.items()):
+        if p is not None and p.alignment is not None:
+            return n
+    return next(iter(sorted(n for n, p in protocols.items() if p is not None)), None)
+
+
+def _record(row: Row | None):
+    from svrbench.bench.harness.records import Record
+
+    if row is None:
+        return None
+    try:
+        return Record.from_json(json.loads(row.path.read_text(encoding="utf-8")))
+    except (OSError, ValueError, TypeError):
+        return None
+
+
+def _rel(path: Path, start: Path) -> str:
+    return Path(os.path.relpath(path, start)).as_posix()
+
+
+def _mesh_trace(placed, name: str, colour: str, opacity: float) -> dict | None:
+    from svrbench.bench.core.meshio import load_mesh
+    from svrbench.reports.meshes import apply, decimate
+
+    try:
+        m = load_mesh(placed.path, placed.frame)
+    except (SvrbenchError, OSError, ValueError) as e:
+        return {"name": name, "error": str(e)}
+    v, f = decimate(apply(placed.transform, m.vertices), m.faces, VIEWER_FACES)
+    v = np.round(v, 4)
+    return {"type": "mesh3d", "name": name, "x": v[:, 0].tolist(), "y": (-v[:, 2]).tolist(), "z": v[:, 1].tolist(),
+            "i": f[:, 0].tolist(), "j": f[:, 1].tolist(), "k": f[:, 2].tolist(), "color": colour,
+            "opacity": opacity, "flatshading": True, "showlegend": True, "hoverinfo": "name",
+            "lighting": {"ambient": 0.45, "diffuse": 0.7, "specular": 0.1}}
+
+
+def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True, viewer: bool = True,
+                rig: str | None = None, views: int | None = None, size: int | None = None,
+                align_protocol: str | None = None, progress: Callable | None = None, figures: bool = True) -> dict:
+    from svrbench.bench.core.meshio import load_mesh
+    from svrbench.reports.meshes import RunMeshes
+    from svrbench.reports.provenance import build_provenance
+    from svrbench.reports.thumbs import DEFAULT_RIG, DEFAULT_SIZE, DEFAULT_VIEWS, ThumbCache, rig_views, write_view_png
+
+    rig, views, size = rig or DEFAULT_RIG, DEFAULT_VIEWS if views is None else views, size or DEFAULT_SIZE
+    (out / "methods").mkdir(exist_ok=True)
+    (out / "items").mkdir(exist_ok=True)
+    protocols = _protocols(run.protocols)
+    shown = _display_protocol(protocols, align_protocol)
+    methods, items = run.methods, sorted({r.item for r in run.records})
+    colours = method_colours(methods)
+    by = {(r.method, r.item, r.protocol): r for r in run.records}
+    mhref = lambda m, base="": f"{base}methods/{page_name(m)}"  # noqa: E731
+    ihref = lambda i, base="": f"{base}items/{page_name(i)}"  # noqa: E731
+    meshes = RunMeshes(run.run_dir, run.info)
+    thumbs = ThumbCache(out / "thumbs")
+    notes: list[str] = []
+    common = {"title": f"svrbench report — {run.run_dir.name}", "run_name": run.run_dir.name}
+
+    # ---- item pages (renders and viewer), collecting each method's thumbnails for its page ----------
+    method_rows: dict[str, list[dict]] = {m: [] for m in methods}
+    it = progress(items, "report items", len(items)) if progress else items
+    for item in it:
+        page_dir = out / "items"
+        view, view_why = meshes.input_view(item)
+        input_png = None
+        if view is not None:
+            input_png = _rel(write_view_png(view.rgb, out / "thumbs" / "input" / page_name(item).replace(".html", ".png"),
+                                            size), page_dir)
+        gt, gt_why = meshes.gt(item)
+        row_specs = [("ground truth", gt, gt_why, "#777777")]
+        for m in methods:
+            rec = by.get((m, item, shown)) if shown else None
+            placed, why = meshes.prediction(m, item, _record(rec), protocols.get(shown) if shown else None)
+            row_specs.append((m, placed, why, colours[m]))
+        vspecs, grid, traces = [], [], []
+        if gt is not None and (renders or viewer):
+            try:
+                g = load_mesh(gt.path, gt.frame)
+                it_obj = meshes.item(item)
+                vspecs = rig_views(g.bounds(), getattr(it_obj, "camera", None), rig, views, size)
+            except (SvrbenchError, OSError, ValueError) as e:
+                notes.append(f"{item}: views not built ({e})")
+        for name, placed, why, colour in row_specs:
+            cells, note = [], why
+            if placed is not None:
+                note = placed.note
+                if renders and vspecs:
+                    try:
+                        cells = [_rel(p, page_dir) for p in thumbs.render(placed.path, placed.frame, placed.transform,
+                                                                          vspecs)]
+                    except (SvrbenchError, OSError, ValueError, RuntimeError) as e:
+                        note = f"{note}; not rendered: {e}"
+                if viewer:
+                    tr = _mesh_trace(placed, name, colour, 0.35 if name == "ground truth" else 0.85)
+                    if tr is not None and "error" not in tr:
+                        traces.append(tr)
+                    elif tr is not None:
+                        note = f"{note}; not in the viewer: {tr['error']}"
+            grid.append({"name": name, "href": "" if name == "ground truth" else "../" + mhref(name),
+                         "cells": cells, "note": note})
+            if name != "ground truth":
+                method_rows[name].append({"item": item, "href": "../" + ihref(item), "input": input_png,
+                                          "gt": grid[0]["cells"][:2], "cells": cells[:2], "note": note})
+        results = []
+        for p in run.protocols:
+            rows = [r for r in run.records if r.item == item and r.protocol == p]
+            if rows:
+                results.append({"protocol": p, **results_view(rows, "method", lambda r: "../" + mhref(r.method))})
+        html = env.get_template("item.html.j2").render(
+            **common, base="../", item=item, category=next((r.category for r in run.records if r.item == item), None),
+            input_png=input_png, input_why=view_why, views=[v.name for v in vspecs], grid=grid, results=results,
+            shown=shown, viewer=traces if viewer else None)
+        (page_dir / page_name(item)).write_text(html, encoding="utf-8")
+
+    # ---- method pages --------------------------------------------------------------------------------
+    for m in methods:
+        results = []
+        for p in run.protocols:
+            rows = [r for r in run.records if r.method == m and r.protocol == p]
+            if rows:
+                results.append({"protocol": p, **results_view(rows, "item", lambda r: "../" + ihref(r.item))})
+        html = env.get_template("method.html.j2").render(**common, base="../", method=m, results=results,
+                                                         renders=method_rows[m], shown=shown)
+        (out / "methods" / page_name(m)).write_text(html, encoding="utf-8")
+
+    # ---- index ---------------------------------------------------------------------------------------
+    tables = []
+    for name, t in sorted(per.items()):
+        pi = t.protocols[0]
+        tables.append({"name": name, "paper": pi.paper, "approximate": pi.approximate, "n_items": len(pi.items),
+                       **table_view(t, lambda m: mhref(m))})
+    figs = []
+    if figures:
+        try:
+            from svrbench.reports.figures import write_figures
+
+            figs = write_figures(run, per, out)
+        except ImportError as e:
+            notes.append(f"figures left out: {e}")
+    prov = build_provenance(run)
+    html = env.get_template("index.html.j2").render(
+        **common, base="", tables=tables, methods=[{"name": m, "href": mhref(m)} for m in methods],
+        items=[{"name": i, "href": ihref(i)} for i in items], prov=prov, shown=shown, figures=figs,
+        corrupt=[{"path": str(c.path), "reason": c.reason} for c in run.corrupt], warnings=list(run.warnings),
+        notes=notes + ([meshes.dataset_error] if meshes.dataset_error else []), n_records=len(run.records))
+    (out / "index.html").write_text(html, encoding="utf-8")
+    return {"pages": 1 + len(methods) + len(items), "rendered": thumbs.rendered, "cached": thumbs.cached,
+            "notes": notes, "index": out / "index.html"}
+
+
+def build_site(run: Run, out: str | Path, *, progress: Callable | None = None, **kw) -> dict:
+    """Write the report of ``run`` into ``out`` (assets, pages, thumbnails); returns counts (pages,
+    thumbnails rendered / cached, notes, index path). ``progress(iterable, description, total)`` wraps the
+    per-item loop (a progress bar or a plain log). Options: see :func:`write_pages`."""
+    from svrbench.reports.site import environment, write_assets
+    from svrbench.reports.tables import build_tables
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_assets(out)
+    _, per = build_tables(run)
+    return write_pages(run, out, per, environment(), progress=progress, **kw)

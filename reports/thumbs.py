@@ -1,0 +1,131 @@
+"""Thumbnails of meshes on a rig's views, for the report: the project's rasteriser
+(:class:`svrbench.bench.render.raster.RasterScene`: albedo, pixel-centre mask, world normals), shaded
+``albedo * (0.35 + 0.65 * max(0, n . l))`` with a head light, white background, sRGB PNG.
+
+Every mesh (GT and each method's output moved into the GT frame) is seen by the same cameras: the
+rig's cameras moved to the GT's bounds (:func:`svrbench.bench.render.rigs.rig_cameras`) plus the item's
+reference camera. Files are cached under the report folder by a key of (mesh file hash, transform,
+camera, size, renderer version): a second report renders nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from svrbench.bench.core.camera import Camera
+
+THUMB_VERSION = 1  # bump when the shading or the file layout changes
+DEFAULT_RIG = "syncdreamer_16"
+DEFAULT_VIEWS = 4
+DEFAULT_SIZE = 160
+
+
+@dataclass(frozen=True)
+class ViewSpec:
+    """One thumbnail camera: ``name`` shown under the picture and its :class:`Camera`."""
+
+    name: str
+    camera: Camera
+
+
+def rig_views(gt_bounds, reference: Camera | None, rig: str = DEFAULT_RIG, count: int = DEFAULT_VIEWS,
+              size: int = DEFAULT_SIZE) -> list[ViewSpec]:
+    """The reference camera (when known) and ``count`` evenly spaced views of ``rig`` (cameras moved
+    to ``gt_bounds`` (2,3) by the rig's normalisation), all ``size`` px square."""
+    from svrbench.bench.render.rigs import rig_cameras
+
+    out = []
+    if reference is not None:
+        out.append(ViewSpec("input view", reference.resized(size)))
+    cams, _ = rig_cameras(rig, gt_bounds, size=size)
+    if count > 0 and cams:
+        idx = np.unique(np.linspace(0, len(cams), count, endpoint=False).astype(int))
+        out += [ViewSpec(f"{rig} #{i} (el {cams[i].elevation:.0f}°, az {cams[i].azimuth:.0f}°)", cams[i]) for i in idx]
+    return out
+
+
+def _file_hash(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _scene(path: Path, frame: str, transform: np.ndarray):
+    """A RasterScene of the file (textures kept) with every part's vertices moved by ``transform``."""
+    from dataclasses import replace
+
+    from svrbench.bench.render.raster import RasterScene
+    from svrbench.reports.meshes import apply
+
+    scene = RasterScene.from_file(path, frame=frame)
+    if np.allclose(transform, np.eye(4)):
+        return scene
+    return RasterScene([replace(p, vertices=apply(transform, p.vertices)) for p in scene.parts], where=str(path))
+
+
+def shade(rgb: np.ndarray, mask: np.ndarray, normal: np.ndarray, camera: Camera) -> np.ndarray:
+    """(H,W,3) uint8: albedo ``rgb`` shaded by world ``normal`` under a light from the camera, white outside ``mask``."""
+    c2w = np.asarray(camera.c2w_opencv(), float)
+    to_cam = -c2w[:3, 2]  # OpenCV: +Z looks forward, so the light comes from -forward
+    light = to_cam + 0.5 * c2w[:3, 1] * -1.0  # a little from above
+    light /= np.linalg.norm(light)
+    lam = np.clip(np.asarray(normal, float) @ light, 0.0, 1.0)
+    out = np.asarray(rgb, float) * (0.35 + 0.65 * lam)[..., None]
+    out[~np.asarray(mask, bool)] = 1.0
+    return np.round(np.clip(out, 0, 1) * 255).astype(np.uint8)
+
+
+class ThumbCache:
+    """Renders and caches thumbnails under ``root`` (a folder of the report)."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        self._hashes: dict[Path, str] = {}
+        self.rendered = 0
+        self.cached = 0
+
+    def _key(self, path: Path, frame: str, transform, view: ViewSpec) -> str:
+        if path not in self._hashes:
+            self._hashes[path] = _file_hash(path)
+        data = json.dumps([THUMB_VERSION, self._hashes[path], frame, np.round(np.asarray(transform, float), 9).tolist(),
+                           view.camera.to_dict()], sort_keys=True)
+        return hashlib.sha256(data.encode()).hexdigest()[:24]
+
+    def render(self, path: Path, frame: str, transform, views: list[ViewSpec]) -> list[Path]:
+        """One PNG per view (paths under ``root``); the scene is built only when a view is not cached."""
+        from PIL import Image
+
+        self.root.mkdir(parents=True, exist_ok=True)
+        out, scene = [], None
+        for v in views:
+            p = self.root / f"{self._key(path, frame, transform, v)}.png"
+            if not p.is_file():
+                if scene is None:
+                    scene = _scene(path, frame, np.asarray(transform, float))
+                r = scene.render(v.camera, ("rgb", "mask", "normal"))
+                tmp = p.with_suffix(".tmp.png")
+                Image.fromarray(shade(r.rgb, r.mask, r.normal, v.camera)).save(tmp)
+                tmp.replace(p)
+                self.rendered += 1
+            else:
+                self.cached += 1
+            out.append(p)
+        return out
+
+
+def write_view_png(rgb: np.ndarray, path: Path, size: int = DEFAULT_SIZE) -> Path:
+    """An input view (H,W,3) float sRGB in [0,1] as a PNG at most ``size`` px on its longer side."""
+    from PIL import Image
+
+    img = Image.fromarray(np.round(np.clip(np.asarray(rgb, float), 0, 1) * 255).astype(np.uint8))
+    img.thumbnail((size, size), Image.Resampling.LANCZOS)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    img.save(path)
+    return path

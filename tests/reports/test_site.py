@@ -1,0 +1,151 @@
+"""``svrbench report``: the static multi-page report, from a real (tiny) run and from hostile names."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from svrbench.bench.harness.records import Record
+from svrbench.reports.meshes import decimate, pred_to_gt
+from svrbench.reports.pages import build_site
+from svrbench.reports.run import load_run
+from svrbench.reports.site import page_name, script_json
+
+from htmlcheck import check_page
+
+EVIL_LABEL = 'hull"\'</table><script>window.__pwned=1</script>'
+EVIL_ITEM_FILE = 'ball"\'<b>&<script>x'  # a file name cannot hold "/", so "</table>" goes into a record below
+EVIL_ITEM = 'it</table></td><script>window.__pwned=2</script>"\'&amp;'
+OUR_SCRIPTS = {"assets/report.js", "assets/plotly.min.js"}
+
+
+def _check_scripts(c, page: Path) -> None:
+    for s in c.scripts:
+        if "src" in s:
+            assert s["src"].split("/")[-2:] in (["assets", "report.js"], ["assets", "plotly.min.js"]), (page, s)
+        else:
+            assert s.get("type") == "application/json", (page, s)  # data only, never an inline program
+
+
+@pytest.fixture(scope="module")
+def real_run(tmp_path_factory) -> Path:
+    """A folder run: two meshes (one with a hostile file name), oracle and hull1v (hostile label), onet + one2345_approx."""
+    from svrbench.bench.harness.config import load_config
+    from svrbench.bench.harness.executors import InlineExecutor
+    from svrbench.bench.harness.runner import Runner
+
+    tmp = tmp_path_factory.mktemp("site")
+    meshes = tmp / "meshes"
+    meshes.mkdir()
+    trimesh.creation.icosphere(2, 0.5).export(meshes / f"{EVIL_ITEM_FILE}.ply")
+    trimesh.creation.box((1.0, 0.5, 0.3)).export(meshes / "brick.obj")
+    cfg = tmp / "run.toml"
+    cfg.write_text(f"""
+[run]
+out = "{tmp / 'out'}"
+[dataset]
+name = "folder"
+path = "meshes"
+[[methods]]
+id = "oracle"
+[[methods]]
+id = "hull1v"
+label = {json.dumps(EVIL_LABEL)}
+[protocols]
+names = ["onet", "one2345_approx"]
+""")
+    Runner(load_config(cfg), executor=InlineExecutor(), progress=False).run()
+    return tmp / "out"
+
+
+def test_report_pages_renders_viewer_and_escaping(real_run, tmp_path):
+    out = tmp_path / "report"
+    res = build_site(load_run(real_run), out, views=2, size=64, figures=False)
+    assert res["pages"] == 1 + 2 + 2 and res["rendered"] == 2 * 3 * 3  # 2 items x (GT + 2 methods) x (input + 2 views)
+    assert (out / "assets" / "plotly.min.js").stat().st_size > 1_000_000
+    pages = [out / "index.html", *sorted((out / "methods").glob("*.html")), *sorted((out / "items").glob("*.html"))]
+    assert len(pages) == 5
+    for page in pages:
+        text = page.read_text()
+        c = check_page(text)
+        assert not c.errors, (page, c.errors[:3])
+        _check_scripts(c, page)
+        assert "window.__pwned" not in re.sub(r'<script type="application/json"[^>]*>.*?</script>', "", text, flags=re.S) \
+            or "&lt;script&gt;window.__pwned" in text
+        assert "<b>" not in text
+        for href in c.links + c.images:  # every local link and image resolves to a file of the report
+            if not href.startswith(("http:", "https:", "#")):
+                assert (page.parent / href.split("#")[0]).is_file(), (page, href)
+    index = (out / "index.html").read_text()
+    assert "&lt;/table&gt;&lt;script&gt;window.__pwned=1&lt;/script&gt;" in index
+    assert index.count("<table class=\"summary sortable\"") == 2  # one table per protocol
+    assert "config hash" in index and "git commit" in index and "plotly" not in index.split("<body>")[1].split("assets/")[0]
+    item = out / "items" / page_name("brick")
+    text = item.read_text()
+    data = json.loads(re.search(r'<script type="application/json" id="mesh-data">(.*?)</script>', text, re.S).group(1))
+    assert [d["name"] for d in data] == ["ground truth", EVIL_LABEL, "oracle"]
+    gt, oracle = np.c_[data[0]["x"], data[0]["y"], data[0]["z"]], np.c_[data[2]["x"], data[2]["y"], data[2]["z"]]
+    assert np.allclose(gt.min(0), oracle.min(0), atol=1e-3) and np.allclose(gt.max(0), oracle.max(0), atol=1e-3)
+    assert np.allclose(gt.max(0) - gt.min(0), [1.0, 0.3, 0.5], atol=1e-3)  # plotly (x, -z, y): the box's extents
+    imgs = check_page(text).images
+    assert len([s for s in imgs if "thumbs/" in s]) == 1 + 3 * 3  # input + 3 meshes x 3 views
+    from PIL import Image
+
+    a = np.asarray(Image.open(item.parent / imgs[1]))
+    assert a.shape == (64, 64, 3) and (a < 250).any() and (a == 255).all(-1).any()  # an object on white
+    res2 = build_site(load_run(real_run), out, views=2, size=64, figures=False)
+    assert res2["rendered"] == 0 and res2["cached"] == res["rendered"]  # cached
+
+
+def test_hostile_item_id_and_label_from_records(tmp_path):
+    run = tmp_path / "run"
+    for m, cd in ((EVIL_LABEL, 0.5), ("plain", float("inf"))):
+        Record(key="k", status="ok", method={"id": "x", "label": m, "version": "1"},
+               item={"id": EVIL_ITEM, "category": "c<i>"}, protocol={"name": "onet", "version": 1},
+               metrics={"chamfer_l1": cd, "fscore": {"0.01": None}}, skipped={"fscore": "open <mesh>"},
+               timings={"reconstruct_s": 1.0}).save(run)
+    out = tmp_path / "report"
+    build_site(load_run(run), out, figures=False)
+    pages = [out / "index.html", *(out / "methods").glob("*.html"), *(out / "items").glob("*.html")]
+    assert len(pages) == 4
+    for page in pages:
+        text = page.read_text()
+        c = check_page(text)
+        assert not c.errors, (page, c.errors[:3])
+        _check_scripts(c, page)
+        assert "<i>" not in text and "</table></td><script>" not in text
+    item = (out / "items" / page_name(EVIL_ITEM)).read_text()
+    assert "it&lt;/table&gt;&lt;/td&gt;&lt;script&gt;window.__pwned=2&lt;/script&gt;&#34;&#39;&amp;amp;" in item
+    assert ">inf<" in item and "null (open &lt;mesh&gt;)" in item  # inf spelled out, null with its reason
+    assert "no run.json" in (out / "index.html").read_text()  # no dataset: said, not hidden
+
+
+def test_script_json_cannot_close_its_element():
+    s = script_json({"a": "</script><script>x", "b": float("nan"), "c": [float("inf")]})
+    assert "<" not in s and ">" not in s and json.loads(s) == {"a": "</script><script>x", "b": "nan", "c": ["inf"]}
+    assert page_name("a b") != page_name("a_b") and re.fullmatch(r"[A-Za-z0-9_-]+\.html", page_name(EVIL_ITEM))
+
+
+def test_decimate_and_alignment_composition():
+    m = trimesh.creation.icosphere(5, 1.0)
+    v, f = decimate(m.vertices, m.faces, 2000)
+    assert 200 < len(f) <= 2000 and f.max() < len(v)
+    assert np.abs(np.linalg.norm(v, axis=1) - 1).max() < 0.1  # still the sphere
+
+    class P:  # the protocol fields pred_to_gt reads
+        class normalize:
+            center, scale, size, apply = "bbox", "longest_side", 1.0, "each"
+    tmp = Path(__import__("tempfile").mkdtemp())
+    box = trimesh.creation.box((2.0, 1.0, 1.0))
+    box.export(tmp / "gt.ply")
+    moved = box.copy()
+    moved.apply_scale(3.0)
+    moved.apply_translation((5, 0, 0))
+    moved.export(tmp / "pred.ply")
+    t = pred_to_gt(str(tmp / "pred.ply"), "y-up", str(tmp / "gt.ply"), "y-up", P, np.eye(4))
+    assert np.allclose(t[:3, :3], np.eye(3) / 3) and np.allclose(t[:3, 3], [-5 / 3, 0, 0])
