@@ -11,6 +11,11 @@ frame module. GSO ships no reference images: each item's reference view is rende
 azimuth in [0°, 360°), fov 49.1°, 256², fitted radius). Categories come from the ``categories``
 option, else from a ``manifest.json`` (entries with ``id`` and ``category``) in ``root`` or its
 parent, else ``"unknown"``.
+
+Evaluation subsets (``subset=``, data in ``gso_subsets.toml``, :mod:`svrbench.datasets.gso_subsets`):
+``"syncdreamer-gso30"`` (SyncDreamer's 30 objects, by the folder names of its released set; each item's
+``meta["syncdreamer_gt_rotate_deg"]`` is the yaw its eval_mesh.py applies) and ``"gso-1030"`` (every
+object, exactly 1,030 of them). ``ids=[...]``: any explicit list of folder names (all must be present).
 """
 
 from __future__ import annotations
@@ -51,14 +56,15 @@ def _manifest_categories(root: Path) -> dict[str, str]:
 
 
 class GSODataset:
-    """``load_dataset("gso", root=..., seed=0, categories=None)``."""
+    """``load_dataset("gso", root=..., seed=0, categories=None, subset=None, ids=None)``."""
 
     name = "gso"
     version = "1"
     attribution = "Google Scanned Objects (Google LLC), CC BY 4.0"
     frame = GSO_FRAME
 
-    def __init__(self, root: str | Path, seed: int = 0, categories: dict[str, str] | None = None):
+    def __init__(self, root: str | Path, seed: int = 0, categories: dict[str, str] | None = None,
+                 subset: str | None = None, ids: list[str] | None = None):
         self.root = Path(root)
         self.seed = int(seed)
         if not self.root.is_dir():
@@ -73,8 +79,29 @@ class GSODataset:
                 self._found.append((d.name, *hit))
         if not self._found:
             raise InputError(self.root, "no GSO objects (<obj>/meshes/model.obj or <obj>/model.obj / model_0.obj)")
+        self.subset, self._rotate = subset, {}
+        if subset is not None or ids is not None:
+            self._found = self._select(subset, ids)
         self.categories = dict(categories) if categories is not None else _manifest_categories(self.root)
         self._items: list[Item] | None = None
+
+    def _select(self, subset: str | None, ids: list[str] | None) -> list:
+        from svrbench.datasets.gso_subsets import select
+
+        found = {f[0]: f for f in self._found}
+        if subset is not None and ids is not None:
+            raise InputError("dataset gso", "give `subset` or `ids`, not both")
+        if subset is not None:
+            s, keep = select(subset, found, self.root)
+            self._rotate = dict(s.gt_rotate_deg)
+        else:
+            if isinstance(ids, str) or not all(isinstance(i, str) for i in ids):
+                raise InputError("dataset gso", "ids must be a list of object folder names")
+            missing = [i for i in ids if i not in found]
+            if missing:
+                raise InputError(self.root, f"{len(missing)} of the {len(ids)} ids have no GSO mesh: {', '.join(missing[:8])}")
+            keep = list(dict.fromkeys(ids))
+        return [found[k] for k in keep]
 
     def items(self) -> list[Item]:
         from svrbench.bench.render.reference import seeded_camera
@@ -85,6 +112,10 @@ class GSODataset:
             for oid, mesh, tex, layout in self._found:
                 meta = {"dataset": "gso", "layout": layout, "texture": None if tex is None else str(tex),
                         "camera_source": "seeded-default", "view_source": "rendered-from-gt"}
+                if self.subset is not None:
+                    meta["subset"] = self.subset
+                if oid in self._rotate:
+                    meta["syncdreamer_gt_rotate_deg"] = self._rotate[oid]
                 try:
                     cam = seeded_camera(mesh_vertices(mesh, GSO_FRAME), oid, self.seed)
                 except InputError as e:  # an unreadable GT fails its own item (the runner reads meta["error"])
