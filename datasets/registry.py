@@ -32,6 +32,7 @@ DATASETS: Registry[str] = Registry("dataset", {  # name -> "module:Class", impor
     "gso": "svrbench.datasets.gso:GSODataset",
     "pix3d": "svrbench.datasets.pix3d:Pix3DDataset",
     "omniobject3d": "svrbench.datasets.omniobject3d:OmniObject3DDataset",
+    "objaverse": "svrbench.datasets.objaverse:ObjaverseDataset",
 })
 
 
