@@ -10,6 +10,10 @@ def add_arguments(p) -> None:
     p.add_argument("--force", action="store_true", help="recompute every record")
     p.add_argument("--retry-failed", action="store_true", help="recompute records whose status is not ok")
     p.add_argument("--inline", action="store_true", help="run tasks in this process (debugging; no timeouts)")
+    p.add_argument("--executor", choices=("pool", "process", "inline", "ray"), default=None,
+                   help="where tasks run: pool (long-lived local workers; default), process (a fresh process per "
+                        "task), inline, ray (a Ray cluster; see --address)")
+    p.add_argument("--address", help="Ray cluster address for --executor ray (default: start a local one)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -25,7 +29,6 @@ def _run(args) -> int:
     from pathlib import Path
 
     from svrbench.bench.harness.config import load_config
-    from svrbench.bench.harness.executors import InlineExecutor
     from svrbench.bench.harness.runner import Runner
 
     cfg = load_config(args.config)
@@ -38,7 +41,14 @@ def _run(args) -> int:
         if not 1 <= args.workers <= MAX_WORKERS:
             raise InputError("--workers", f"must be between 1 and {MAX_WORKERS}, got {args.workers}")
         cfg = replace(cfg, workers=args.workers)
-    runner = Runner(cfg, executor=InlineExecutor() if args.inline else None, progress=not args.quiet,
+    from svrbench.bench.harness.backends import make_executor
+
+    name = args.executor or ("inline" if args.inline else "pool")
+    if args.inline and name != "inline":
+        from svrbench.bench.core.errors import InputError
+
+        raise InputError("--inline", f"conflicts with --executor {name}")
+    runner = Runner(cfg, executor=make_executor(name, cfg.workers, args.address), progress=not args.quiet,
                     force=args.force, retry_failed=args.retry_failed)
     s = runner.run()
     counts = ", ".join(f"{k} {v}" for k, v in sorted(s.counts.items())) or "nothing to compute"

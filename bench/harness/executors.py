@@ -8,7 +8,8 @@ inherit a lock held by a thread of the parent; ``fn`` and the tasks must therefo
 Each worker is its own process group and a child subreaper, and watches the driver: when the driver
 dies (even by SIGKILL) the worker kills its tree and exits; a timeout kills the worker's group and
 every descendant found by a /proc tree walk (also those that called ``setsid``).
-A distributed engine only needs to implement ``run(fn, tasks, timeout_of)`` the same way.
+A distributed engine only needs to implement ``run(fn, tasks, timeout_of)`` the same way. The default is
+:class:`svrbench.bench.harness.pool.WorkerPool` (long-lived workers); :func:`svrbench.bench.harness.backends.make_executor` builds one by name.
 """
 
 from __future__ import annotations
@@ -24,13 +25,32 @@ from typing import Any, Callable, Iterable, Iterator, Protocol
 
 @dataclass(frozen=True)
 class Outcome:
-    """``status``: "done" (``value`` is fn's return), "timeout", or "crashed" (``error`` says why)."""
+    """``status``: "done" (``value`` is fn's return), "timeout", or "crashed" (``error`` says why);
+    ``signal``: the signal that killed the worker (a crash from outside the task, e.g. ``kill -9`` or the
+    OOM killer: a re-run recomputes such a task), else None."""
 
     task: Any
     status: str
     value: Any = None
     error: str | None = None
     elapsed_s: float = 0.0
+    signal: int | None = None
+
+
+def exit_text(code: int | None) -> str:
+    """"worker process exited with code N", naming the signal when a signal ended it."""
+    if code is not None and code < 0:
+        try:
+            return f"worker process exited with code {code} (killed by {signal.Signals(-code).name})"
+        except ValueError:
+            pass
+    return f"worker process exited with code {code}"
+
+
+def died(task, code: int | None, elapsed: float) -> "Outcome":
+    """The outcome of a task whose worker died with exit ``code``."""
+    return Outcome(task, "crashed", error=exit_text(code), elapsed_s=elapsed,
+                   signal=-code if code is not None and code < 0 else None)
 
 
 class Executor(Protocol):
@@ -111,13 +131,15 @@ class LocalProcessExecutor:
                         p.join(5)
                     except EOFError:  # died without sending: a hard crash
                         p.join()
-                        status, value, err = "crashed", None, f"worker process exited with code {p.exitcode}"
+                        conn.close()
+                        yield died(t, p.exitcode, elapsed)
+                        continue
                     conn.close()
                     yield Outcome(t, status, value, err, elapsed)
                 elif not p.is_alive():
                     p.join()
                     conn.close()
-                    yield Outcome(t, "crashed", error=f"worker process exited with code {p.exitcode}", elapsed_s=elapsed)
+                    yield died(t, p.exitcode, elapsed)
                 elif elapsed > limit:
                     _kill_tree(p.pid)
                     p.join()
@@ -136,3 +158,4 @@ def _kill_tree(pid: int) -> None:
 
     tree = freeze_tree(pid, pid)
     signal_tree(pid, [pid, *tree], signal.SIGKILL)
+

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from svrbench.bench.core.errors import InputError, status_of
 from svrbench.bench.core.jsonio import digest, file_sha256
+from svrbench.bench.core.provenance import provenance
 from svrbench.bench.harness.config import MethodSpec, RunConfig
 from svrbench.bench.harness.executors import Executor, InlineExecutor
 from svrbench.bench.harness.paths import RunLock, run_path
@@ -60,12 +61,12 @@ class Runner:
                  retry_failed: bool = False, check_methods: bool = True):
         from svrbench.datasets.registry import load_dataset
 
-        from svrbench.bench.harness.executors import LocalProcessExecutor
         from svrbench.bench.eval.protocol import load_protocol
+        from svrbench.bench.harness.pool import WorkerPool
 
         self.cfg = config
         self.out = Path(config.out)
-        self.executor = executor or LocalProcessExecutor(config.workers)
+        self.executor = executor or WorkerPool(config.workers)
         self.progress = progress
         self.force, self.retry_failed = force, retry_failed
         t = time.perf_counter()
@@ -83,6 +84,8 @@ class Runner:
         self.protocols = {p.name: p for p in map(load_protocol, config.protocols)}  # names or .toml paths
         self.protocol_hash = {n: p.fingerprint() for n, p in self.protocols.items()}
         self.started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        # the driver's svrbench version, commit and machine, in every record of the run (a worker is given it)
+        self.provenance = {k: v for k, v in provenance().items() if k in ("svrbench", "machine")}
         self._register_methods(check_methods)
 
     def _register_methods(self, check: bool) -> None:
@@ -134,7 +137,7 @@ class Runner:
                     keys[pn] = key
                     old = Record.load(record_path(self.out, m.label, pn, item.id))
                     done = (old is not None and old.key == key and not self.force and error is None
-                            and not (self.retry_failed and old.status != "ok"))
+                            and not (self.retry_failed and old.status != "ok") and TRANSIENT not in old.notes)
                     if done:
                         cached += 1
                     else:
@@ -158,14 +161,17 @@ class Runner:
         n = len(tasks)
         if tasks and not os.environ.get("SVRBENCH_MITSUBA_VARIANT"):
             os.environ["SVRBENCH_MITSUBA_VARIANT"] = _variant()  # probe once here, not in every worker
-        fn = functools.partial(_run_in_worker, self.cfg) if not isinstance(self.executor, InlineExecutor) else self._task
+        fn = (functools.partial(_run_in_worker, self.cfg, self.provenance)
+              if not isinstance(self.executor, InlineExecutor) else self._task)
         for i, oc in enumerate(self.executor.run(fn, tasks, _timeout_of), 1):
             task = oc.task
             if oc.status == "done":
                 recs = oc.value
             else:  # killed or crashed: keep what the worker wrote, mark the rest
                 status = "timeout" if oc.status == "timeout" else "failed"
-                recs = [self._current(task, pn) or self._write(task, pn, status, error=oc.error)
+                notes = {TRANSIENT: f"the worker was killed by signal {oc.signal} from outside the task; "
+                                    "the next run recomputes this record"} if oc.signal else {}
+                recs = [self._current(task, pn) or self._write(task, pn, status, error=oc.error, notes=notes)
                         for pn in task.protocols]
             for r in recs:
                 if r:
@@ -198,7 +204,7 @@ class Runner:
             item={"id": item.id, "category": item.category, "dataset": self.dataset.name,
                   "dataset_version": str(self.dataset.version)},
             protocol={"name": p.name, "version": p.version, "approximate": p.approximate, "paper": p.paper},
-            seed=self.cfg.seed, config_hash=self.cfg.fingerprint(), **kw)
+            seed=self.cfg.seed, config_hash=self.cfg.fingerprint(), **self.provenance, **kw)
         try:
             rec.save(self.out)
         except OSError as e:  # e.g. a folder where record.json should be: reported by the driver, run goes on
@@ -292,6 +298,10 @@ class Runner:
                 ended=time.strftime("%Y-%m-%dT%H:%M:%S%z") if finished else None).save(self.out)
 
 
+#: Key in ``Record.notes`` of a record whose worker was killed from outside (``kill -9``, the OOM killer):
+#: not the method's fault, so a re-run recomputes it (like a missing record).
+TRANSIENT = "transient"
+
 EVAL_GRACE_S = 120.0  # per protocol, on top of the method's own timeout
 
 
@@ -311,11 +321,13 @@ def _variant() -> str:
 _WORKER_RUNNER: "Runner | None" = None
 
 
-def _run_in_worker(cfg: RunConfig, task: Task) -> list[dict]:
-    """Entry point of a worker process: a Runner for this config (built once per process), one task."""
+def _run_in_worker(cfg: RunConfig, prov: dict, task: Task) -> list[dict]:
+    """Entry point of a worker process: a Runner for this config (built once per process), one task;
+    ``prov``: the driver's provenance, written into the records."""
     global _WORKER_RUNNER
     if _WORKER_RUNNER is None or _WORKER_RUNNER.cfg != cfg:
         _WORKER_RUNNER = Runner(cfg, executor=InlineExecutor(), progress=False, check_methods=False)
+    _WORKER_RUNNER.provenance = prov
     return _WORKER_RUNNER._task(task)
 
 
