@@ -33,6 +33,7 @@ DATASETS: Registry[str] = Registry("dataset", {  # name -> "module:Class", impor
     "pix3d": "svrbench.datasets.pix3d:Pix3DDataset",
     "omniobject3d": "svrbench.datasets.omniobject3d:OmniObject3DDataset",
     "objaverse": "svrbench.datasets.objaverse:ObjaverseDataset",
+    "3d-future": "svrbench.datasets.future3d:Future3DDataset",
 })
 
 
