@@ -60,7 +60,28 @@ BUILTINS: dict[str, tuple[str, str]] = {
                       "MeTTA with reference-view losses and regularisers only (no prior)"),
     "metta-official": ("svrbench.methods.metta.official:MettaOfficialMethod",
                        "the official MeTTA main.py as an external command (checkpoints checked first)"),
+    "imported": ("svrbench.methods.imported:ImportedMethod",
+                 "outputs of a preset's method made elsewhere (svrbench import), with the preset's frame"),
 }
+
+
+def preset_builtins() -> dict[str, tuple[str, str]]:
+    """The method presets (``methods/presets/*.toml``) as builtin entries ``id -> (target, description)``;
+    a preset whose id is already a builtin (its ``adapter``) is not added twice. TOML is read, nothing
+    imported; an invalid preset is listed with its error (building it raises that error)."""
+    from svrbench.methods.preset_spec import load_preset, preset_ids
+
+    out = {}
+    for pid in preset_ids():
+        if pid in BUILTINS:
+            continue
+        try:
+            p = load_preset(pid)
+            desc = f"preset: {p.name} (official code{'' if p.runnable else '; import only'})"
+        except InputError as e:
+            desc = f"INVALID preset: {e}"
+        out[pid] = (f"svrbench.methods.preset_method:PRESETS.{pid}", desc)
+    return out
 
 
 @dataclass(frozen=True)
@@ -82,7 +103,7 @@ class Registry:
         self._entries: dict[str, MethodEntry] = {}
         self._want_eps = entry_points
         self._eps_loaded = False
-        for mid, (target, desc) in (BUILTINS if builtins is None else builtins).items():
+        for mid, (target, desc) in (({**BUILTINS, **preset_builtins()}) if builtins is None else builtins).items():
             self.register(mid, target, "builtin", desc)
 
     # --- registration ------------------------------------------------------------------------

@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("svrbench.bench.cli.report", "write the static HTML report of a run (renders, 3D viewer, figures)"),
     "render": ("svrbench.bench.cli.render", "render a mesh with a camera rig (mitsuba)"),
     "compare-images": ("svrbench.bench.cli.compare_images", "image metrics between two images"),
+    "import": ("svrbench.bench.cli.import_outputs", "register a preset method's outputs made elsewhere for evaluation"),
 }
 
 

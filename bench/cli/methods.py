@@ -53,12 +53,52 @@ def apply_config(path: str | None) -> None:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_common_arguments(p, options=False)
     p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+    p.add_argument("--presets", action="store_true",
+                   help="the method presets only, each with its requirements and whether they are met "
+                        "(paths from the user config; python modules probed in the method's interpreter)")
+    p.add_argument("--no-probe", action="store_true", help="with --presets: do not start interpreters to probe modules")
+
+
+def presets_report(probe: bool = True) -> list[dict]:
+    """One row per preset: what it needs and what of it is missing (paths from the user config)."""
+    from svrbench.methods.preset_method import check_requirements, user_paths
+    from svrbench.methods.preset_spec import fields_of, load_presets
+
+    rows = []
+    for p in load_presets():
+        u = user_paths(p.id)
+        missing = check_requirements(p, u.get("repo"), u.get("python"), u.get("ckpt_dir"), probe)
+        rows.append({**fields_of(p), "frames": {k: f.spec() for k, f in p.frames.items()},
+                     "requirements": {"repo_files": list(p.requirements.repo_files),
+                                      "python_modules": list(p.requirements.python_modules),
+                                      "checkpoints": [c.name for c in p.requirements.checkpoints]},
+                     "satisfied": not missing, "missing": [str(m) for m in missing]})
+    return rows
+
+
+def _run_presets(args) -> int:
+    rows = presets_report(not args.no_probe)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for r in rows:
+        state = "ready" if r["satisfied"] else ("import only" if not r["runnable"] else "not ready")
+        print(f"{r['id']:<16} {state:<12} {r['output_type']:<22} gpu {r['resources']['gpu_gb']:g} GB, "
+              f"~{r['resources']['typical_s']:g} s   {r['name']}")
+        req = r["requirements"]
+        print(f"    needs: repo {r['repo']}@{r['commit'][:12]}; modules {', '.join(req['python_modules']) or '-'}; "
+              f"checkpoints {', '.join(req['checkpoints']) or '-'}")
+        for m in r["missing"]:
+            print(f"    missing {m}")
+    return 0
 
 
 def run(args) -> int:
     from svrbench.methods.registry import list_methods
 
     apply_config(args.config)
+    if args.presets:
+        return _run_presets(args)
     entries = list_methods()
     if args.json:
         print(json.dumps([{"id": e.id, "source": e.source, "target": e.target, "description": e.description}

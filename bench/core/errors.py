@@ -7,6 +7,8 @@
   :class:`EstimationFailed` (an estimate such as an elevation search did not converge).
 - :class:`WeightsUnavailable`: a checkpoint a learned part needs is absent; its value is ``null``
   with the reason ``weights-unavailable`` (never a silent substitute).
+- :class:`RequirementsMissing`: a method preset's repository / environment / checkpoints are absent
+  (status ``skipped``, the message says what is missing and how to get it).
 """
 
 from __future__ import annotations
@@ -58,6 +60,15 @@ class WeightsUnavailable(SvrbenchError):
         super().__init__(self.detail)
 
 
+class RequirementsMissing(SvrbenchError):
+    """A method's repository, environment or checkpoints are not there (status ``skipped``); the
+    message says exactly what is missing and how to get it (nothing is downloaded)."""
+
+    reason = "requirements-missing"
+
+
 def status_of(exc: BaseException) -> str:
-    """The record status an exception maps to: ``timeout`` | ``failed``."""
-    return "timeout" if isinstance(exc, MethodTimeout) else "failed"
+    """The record status an exception maps to: ``timeout`` | ``skipped`` | ``failed``."""
+    if isinstance(exc, MethodTimeout):
+        return "timeout"
+    return "skipped" if isinstance(exc, RequirementsMissing) else "failed"
