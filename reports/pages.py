@@ -70,9 +70,40 @@ def _mesh_trace(placed, name: str, colour: str, opacity: float) -> dict | None:
             "lighting": {"ambient": 0.45, "diffuse": 0.7, "specular": 0.1}}
 
 
+def _convergence(run: Run, meshes, by, shown, protocols, counts, notes):
+    """The estimator sweep on the first item with a GT and an ok prediction of a method that is not the oracle."""
+    from svrbench.bench.core.meshio import load_mesh
+    from svrbench.reports.convergence import sample_sweep
+    from svrbench.reports.meshes import apply
+
+    cands = sorted(run.methods, key=lambda m: (m.startswith("oracle"), m))
+    for item in sorted({r.item for r in run.records}):
+        gt, _ = meshes.gt(item)
+        if gt is None:
+            continue
+        for m in cands:
+            rec = by.get((m, item, shown)) if shown else None
+            if rec is None or rec.status != "ok":
+                continue
+            placed, _ = meshes.prediction(m, item, _record(rec), protocols.get(shown))
+            if placed is None:
+                continue
+            try:
+                g, p = load_mesh(gt.path, gt.frame), load_mesh(placed.path, placed.frame)
+                return sample_sweep(apply(placed.transform, p.vertices), p.faces, g.vertices, g.faces, counts,
+                                    pair=f"{m} vs GT on {item} ({placed.note})")
+            except (SvrbenchError, OSError, ValueError) as e:
+                notes.append(f"estimator sweep on {item} / {m} failed: {e}")
+    notes.append("estimator sweep left out: no item with both a GT mesh and an ok prediction")
+    return None
+
+
 def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True, viewer: bool = True,
                 rig: str | None = None, views: int | None = None, size: int | None = None,
-                align_protocol: str | None = None, progress: Callable | None = None, figures: bool = True) -> dict:
+                align_protocol: str | None = None, progress: Callable | None = None, figures: bool = True,
+                convergence_counts: tuple[int, ...] | None = (300, 1000, 3000, 10000, 30000, 100000)) -> dict:
+    """Write every page of the report into ``out``; ``convergence_counts``: sample counts of the estimator
+    sweep (None: no sweep)."""
     from svrbench.bench.core.meshio import load_mesh
     from svrbench.reports.meshes import RunMeshes
     from svrbench.reports.provenance import build_provenance
@@ -171,7 +202,8 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
         try:
             from svrbench.reports.figures import write_figures
 
-            figs = write_figures(run, per, out)
+            cv = _convergence(run, meshes, by, shown, protocols, convergence_counts, notes) if convergence_counts else None
+            figs = write_figures(run, per, out, cv)
         except ImportError as e:
             notes.append(f"figures left out: {e}")
     prov = build_provenance(run)

@@ -11,7 +11,7 @@ import pytest
 
 from svrbench.bench.core.errors import InputError
 from svrbench.bench.harness.records import Record, RunInfo
-from svrbench.reports.html import render_report, work_precision_svg
+from svrbench.reports.html import render_report
 from svrbench.reports.run import load_run
 from svrbench.reports.stats import bootstrap_ci, summarize
 from svrbench.reports.formats import cell_texts, to_csv, to_latex, to_markdown
@@ -81,7 +81,7 @@ def test_records_read_and_corrupt_counted(run_dir):
     assert len(run.records) == 3 * 4 + 2 * 2
     assert len(run.corrupt) == 2
     reasons = sorted(c.reason for c in run.corrupt)
-    assert reasons[0].startswith("not a schema-2 record: schema 7") and reasons[1].startswith("not valid JSON")
+    assert reasons[0].startswith("not a schema-") and "schema 7" in reasons[0] and reasons[1].startswith("not valid JSON")
     r = next(r for r in run.records if r.method == "alpha" and r.item == "i1" and r.protocol == "o2345")
     assert r.metrics["psnr"] == float("inf") and r.metrics["fscore@0.05"] == 90.0
     assert r.run_time_s == 3.0  # no reconstruct_s -> total_s
@@ -173,18 +173,38 @@ def test_html_report(run_dir):
     run = load_run(run_dir)
     main, per = build_tables(run)
     html = render_report(run, main, per)
-    assert html.count("<svg") == 2 and "<polyline" in html  # alpha's trace draws a curve
+    # matplotlib figures inline: one work-precision figure per protocol, plus alpha's anytime trace
+    assert html.count("<svg") == len(per) + 1 and "Anytime" in html and "Work-precision" in html
     texts = cell_texts(per["onet"])
     assert texts[("alpha", 0)] in html and "0.0150 [0.0100, 0.0200]" == texts[("alpha", 0)]
     assert "Doe et al. 2024 &lt;MIT&gt;" in html  # attribution, escaped
     assert "approximate preset" in html and "RuntimeError: boom" in html and "not valid JSON" in html
 
 
-def test_svg_log_axis_positions():
-    svg = work_precision_svg({"a": (0.1, 1.0), "b": (10.0, 2.0)}, ylabel="CD")
-    cx = [float(v) for v in re.findall(r'<circle cx="([\d.]+)" cy="[\d.]+" r="5" fill="#[0-9a-f]+" stroke', svg)]
-    ticks = {t: float(x) for x, t in re.findall(r'<line x1="([\d.]+)" y1="20"[^>]*/><text[^>]*>([\d.e+-]+)</text>', svg)}
-    assert ticks["1"] == pytest.approx((cx[0] + cx[1]) / 2, abs=0.15)  # 1 s halfway between 0.1 s and 10 s
+def test_work_precision_data_and_pareto(run_dir):
+    from svrbench.reports.workprecision import pareto_front, work_precision
+
+    wp = work_precision(load_run(run_dir), "onet", "chamfer_l1", "CD-L1", False)
+    s = {x.method: x for x in wp.series}
+    # each item at its own run time; beta_net's failed item and gamma's null item are left out
+    assert [p[:2] for p in s["alpha"].points] == [(0.1 * (i + 1), CD["alpha"][i]) for i in range(4)]
+    assert len(s["beta_net"].points) == 3 and len(s["gamma"].points) == 3 and wp.left_out == 2
+    assert s["alpha"].median == pytest.approx((0.25, 0.025))
+    assert wp.pareto == ("alpha", "gamma")  # gamma is slower but better; beta_net is dominated
+    assert pareto_front({"a": (1.0, 0.5), "b": (2.0, 0.2), "c": (3.0, 0.3)}, False) == ("a", "b")
+    assert pareto_front({"a": (1.0, 50.0), "b": (2.0, 80.0), "c": (3.0, 70.0)}, True) == ("a", "b")
+    assert pareto_front({"a": (1.0, 1.0)}, None) == ()
+
+
+def test_matplotlib_svg_escapes_labels():
+    from svrbench.reports.figures import wp_matplotlib
+    from svrbench.reports.html import figure_svg
+    from svrbench.reports.workprecision import MethodSeries, WorkPrecision
+
+    evil = "m<script>alert(1)</script>$x$"
+    wp = WorkPrecision("p", "chamfer_l1", "CD", False, (MethodSeries(evil, ((1.0, 0.1, "i"),), (1.0, 0.1)),))
+    svg = figure_svg(wp_matplotlib(wp, {}))
+    assert "<script" not in svg and "m&lt;script&gt;alert(1)&lt;/script&gt;$x$" in svg
 
 
 def test_cli_writes_and_prints(run_dir, tmp_path, capsys):

@@ -65,7 +65,7 @@ names = ["onet", "one2345_approx"]
 
 def test_report_pages_renders_viewer_and_escaping(real_run, tmp_path):
     out = tmp_path / "report"
-    res = build_site(load_run(real_run), out, views=2, size=64, figures=False)
+    res = build_site(load_run(real_run), out, views=2, size=64, convergence_counts=(200, 2000))
     assert res["pages"] == 1 + 2 + 2 and res["rendered"] == 2 * 3 * 3  # 2 items x (GT + 2 methods) x (input + 2 views)
     assert (out / "assets" / "plotly.min.js").stat().st_size > 1_000_000
     pages = [out / "index.html", *sorted((out / "methods").glob("*.html")), *sorted((out / "items").glob("*.html"))]
@@ -98,6 +98,16 @@ def test_report_pages_renders_viewer_and_escaping(real_run, tmp_path):
 
     a = np.asarray(Image.open(item.parent / imgs[1]))
     assert a.shape == (64, 64, 3) and (a < 250).any() and (a == 255).all(-1).any()  # an object on white
+    # figures: a work-precision figure per protocol and the estimator sweep, static and interactive
+    figs = json.loads(re.search(r'<script type="application/json" id="figure-data">(.*?)</script>', index, re.S).group(1))
+    assert [f["div"].split("_")[0] for f in figs] == ["fig-wp", "fig-wp", "fig-convergence"]
+    assert all(f["traces"] and f["layout"]["xaxis"]["type"] == "log" for f in figs)
+    cv = figs[2]["traces"]
+    assert cv[0]["x"] == [200, 2000] and all(y > 0 for y in cv[0]["y"]) and all(0 <= y <= 100 for y in cv[1]["y"])
+    assert "hull" in figs[2]["layout"]["title"]["text"]  # the pair is a method's output vs GT, not the oracle
+    for stem in ("convergence", "wp_0_one2345_approx", "wp_1_onet"):
+        png = np.asarray(Image.open(out / "figures" / f"{stem}.png").convert("L"))
+        assert png.std() > 10 and (out / "figures" / f"{stem}.pdf").read_bytes().startswith(b"%PDF")
     res2 = build_site(load_run(real_run), out, views=2, size=64, figures=False)
     assert res2["rendered"] == 0 and res2["cached"] == res["rendered"]  # cached
 
