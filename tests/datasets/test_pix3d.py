@@ -47,7 +47,7 @@ def _write_pix3d(root, rot, entries_extra=()):
 
 @pytest.fixture
 def rolled():
-    return Rotation.from_euler("zxy", [25, 20, 35], degrees=True).as_matrix()
+    return Rotation.from_euler("zxy", [45, 20, 35], degrees=True).as_matrix()
 
 
 def test_pix3d_mesh_canonical_and_camera_projects_onto_mask(tmp_path, rolled):
@@ -60,7 +60,7 @@ def test_pix3d_mesh_canonical_and_camera_projects_onto_mask(tmp_path, rolled):
     m = load_mesh(it.gt_path, frame=it.gt_frame)
     assert max_nn_distance(m.vertices, canon) < 1e-6
     # a rolled camera: levelled, so the photo is resampled and the files are not the view as they are
-    assert abs(it.meta["leveling"]["roll_deg"]) > 5 and it.image_path is None
+    assert abs(it.meta["leveling"]["roll_deg"]) > 20 and it.image_path is None
     v = ds.reference_view(it)
     assert v.source == "photo" and v.camera == it.camera and v.mask.shape == (it.camera.height, it.camera.width)
     uv, z = it.camera.project(m.vertices)
@@ -72,9 +72,19 @@ def test_pix3d_mesh_canonical_and_camera_projects_onto_mask(tmp_path, rolled):
     # ignoring the in-plane rotation does not fit: the unlevelled mask at the camera's own size
     from dataclasses import replace
 
-    flat = replace(it.camera, width=W, height=H)
+    f_px = it.meta["leveling"]["focal_px"]
+    flat = replace(it.camera, width=W, height=H, fov_deg=float(np.degrees(2 * np.arctan(0.5 * H / f_px))))
+    assert flat.focal_px == pytest.approx(it.camera.focal_px)
     uv2, z2 = flat.project(m.vertices)
-    assert iou(rasterize(uv2, z2, m.faces, W, H), mask) < 0.8
+    assert iou(rasterize(uv2, z2, m.faces, W, H), mask) < 0.7
+    # the project's rasteriser agrees: the GT rendered at the item's camera covers the levelled mask
+    from svrbench.bench.render.raster import RasterScene
+
+    try:
+        rendered = RasterScene.from_file(it.gt_path, frame=it.gt_frame).render(it.camera, ("mask",)).mask
+    except Exception as e:  # no GL context on this machine
+        pytest.skip(f"rasteriser unavailable: {type(e).__name__}: {e}")
+    assert iou(np.asarray(rendered, bool), v.mask) > 0.95
 
 
 def test_pix3d_unrolled_camera_uses_the_files_as_they_are(tmp_path):
