@@ -38,6 +38,7 @@ class Task:
     keys: dict = field(default_factory=dict)  # protocol -> cache key
     input_hash: str = ""
     error: str | None = None  # the item's inputs cannot be read: every protocol fails with this text
+    resources: dict = field(default_factory=dict)  # the method's requests ({"cpu", "gpu", "ram_gb"}), for Ray
 
 
 @dataclass
@@ -95,11 +96,12 @@ class Runner:
         from svrbench.methods.registry import Registry
 
         self.registry = Registry()
+        self.resources: dict[str, dict] = {}  # method label -> its resource requests (MethodInfo.resources)
         for m in self.cfg.methods:
             if m.external is not None:
                 self.registry.register_external(m.id, dict(m.external))
-            if check:
-                self.registry.get(m.id, **m.options)  # fails early, with a did-you-mean, on unknown ids
+            if check:  # fails early, with a did-you-mean, on unknown ids
+                self.resources[m.label] = dict(self.registry.get(m.id, **m.options).info().resources)
 
     # ---- planning ------------------------------------------------------------------------------
     def _input_hash(self, item) -> str:
@@ -143,7 +145,7 @@ class Runner:
                     else:
                         todo.append(pn)
                 if todo:
-                    tasks.append(Task(m, item, tuple(todo), keys, ih, error))
+                    tasks.append(Task(m, item, tuple(todo), keys, ih, error, self.resources.get(m.label, {})))
         return tasks, cached
 
     # ---- execution -----------------------------------------------------------------------------
@@ -161,7 +163,7 @@ class Runner:
         n = len(tasks)
         if tasks and not os.environ.get("SVRBENCH_MITSUBA_VARIANT"):
             os.environ["SVRBENCH_MITSUBA_VARIANT"] = _variant()  # probe once here, not in every worker
-        fn = (functools.partial(_run_in_worker, self.cfg, self.provenance)
+        fn = (functools.partial(_run_in_worker, _portable(self.cfg), self.provenance)
               if not isinstance(self.executor, InlineExecutor) else self._task)
         for i, oc in enumerate(self.executor.run(fn, tasks, _timeout_of), 1):
             task = oc.task
@@ -316,6 +318,13 @@ def _variant() -> str:
     from svrbench.bench.render.variant import choose_variant
 
     return choose_variant()
+
+
+def _portable(cfg: RunConfig) -> RunConfig:
+    """``cfg`` with the run folder and protocol files as absolute paths: a worker (a Ray worker in another
+    working directory) reads and writes the same files as the driver."""
+    names = tuple(str(Path(n).absolute()) if n.endswith(".toml") and Path(n).is_file() else n for n in cfg.protocols)
+    return replace(cfg, out=Path(cfg.out).absolute(), protocols=names)
 
 
 _WORKER_RUNNER: "Runner | None" = None
