@@ -3,6 +3,7 @@ config can name it: `[dataset] name = ..., path = ..., options = {...}` reaches 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -24,8 +25,8 @@ def test_loader_declares_spec(name):
     assert spec.licence and spec.source and spec.layout
     m = frame_matrix(spec.frame)
     assert np.isclose(abs(np.linalg.det(m)), 1.0)
-    with pytest.raises(Exception):
-        spec.name = "x"  # frozen
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        spec.name = "x"
 
 
 def test_registry_lists_every_loader():

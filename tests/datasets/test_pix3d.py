@@ -51,7 +51,7 @@ def rolled():
 
 
 def test_pix3d_mesh_canonical_and_camera_projects_onto_mask(tmp_path, rolled):
-    canon, faces, mask = _write_pix3d(tmp_path, rolled)
+    canon, _, mask = _write_pix3d(tmp_path, rolled)
     ds = load_dataset("pix3d", root=tmp_path)
     assert ds.frame == "matrix:-1,0,0,0,1,0,0,0,-1" and "CC BY 4.0" in ds.attribution
     (it,) = ds.items()
@@ -90,7 +90,7 @@ def test_pix3d_mesh_canonical_and_camera_projects_onto_mask(tmp_path, rolled):
 def test_pix3d_unrolled_camera_uses_the_files_as_they_are(tmp_path):
     # a camera on the horizon turned about the vertical only: no roll, the photo is the view as it is
     rot = Rotation.from_euler("y", 40, degrees=True).as_matrix()
-    canon, faces, mask = _write_pix3d(tmp_path, rot)
+    _, _, mask = _write_pix3d(tmp_path, rot)
     (it,) = load_dataset("pix3d", root=tmp_path).items()
     assert abs(it.meta["leveling"]["roll_deg"]) < 1e-6 and it.image_path.endswith("0001.png")
     assert (it.camera.width, it.camera.height) == (W, H)
