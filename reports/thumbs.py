@@ -45,7 +45,7 @@ def rig_views(gt_bounds, reference: Camera | None, rig: str = DEFAULT_RIG, count
     cams, _ = rig_cameras(rig, gt_bounds, size=size)
     if count > 0 and cams:
         idx = np.unique(np.linspace(0, len(cams), count, endpoint=False).astype(int))
-        out += [ViewSpec(f"{rig} #{i} (el {cams[i].elevation:.0f}°, az {cams[i].azimuth:.0f}°)", cams[i]) for i in idx]
+        out += [ViewSpec(f"{rig} #{i}: el {cams[i].elevation:.0f}°, az {cams[i].azimuth:.0f}°", cams[i]) for i in idx]
     return out
 
 
