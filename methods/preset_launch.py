@@ -21,6 +21,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out-dir", required=True)
     p.add_argument("--result", required=True)
     p.add_argument("--prefer", default="", help="preferred file suffix among several matches")
+    p.add_argument("--suffixes", default="", help="comma-separated suffixes a match must have (the preset's formats)")
     p.add_argument("command", nargs=argparse.REMAINDER)
     a = p.parse_args(argv)
     cmd = a.command[1:] if a.command[:1] == ["--"] else a.command
@@ -36,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
         return 127
     if rc != 0:
         return rc
-    matches = sorted(str(m) for m in out_dir.glob(a.glob) if m.is_file())
+    ok = {x.strip().lower().lstrip(".") for x in a.suffixes.split(",") if x.strip()}
+    matches = sorted(str(m) for m in out_dir.glob(a.glob) if m.is_file() and (not ok or m.suffix.lower()[1:] in ok))
     if a.prefer:
         matches.sort(key=lambda m: not m.lower().endswith("." + a.prefer.lower().lstrip(".")))
     if not matches:

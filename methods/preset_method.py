@@ -222,7 +222,7 @@ class PresetMethod:
         argv = [a.format_map(subs) for a in (*p.argv, *self.extra)]
         return [sys.executable, "-m", "svrbench.methods.preset_launch", "--glob", _esc(p.output_glob),
                 "--out-dir", "{workdir}/out", "--result", "{workdir}/preset_output.json",
-                "--prefer", p.default_format, "--", *argv]
+                "--prefer", p.default_format, "--suffixes", ",".join(sorted(p.frames)), "--", *argv]
 
     def reconstruct(self, view, workdir, context=None):
         from svrbench.methods.external import ExternalMethod
