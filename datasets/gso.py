@@ -14,7 +14,8 @@ parent, else ``"unknown"``.
 
 Evaluation subsets (``subset=``, data in ``gso_subsets.toml``, :mod:`svrbench.datasets.gso_subsets`):
 ``"syncdreamer-gso30"`` (SyncDreamer's 30 objects, by the folder names of its released set; each item's
-``meta["syncdreamer_gt_rotate_deg"]`` is the yaw its eval_mesh.py applies) and ``"gso-1030"`` (every
+``meta["syncdreamer_gt_rotate_deg"]`` is the yaw its eval_mesh.py applies; where the folder holds the
+released input view ``000.png`` it is the reference view, with the camera it was rendered at) and ``"gso-1030"`` (every
 object, exactly 1,030 of them). ``ids=[...]``: any explicit list of folder names (all must be present).
 """
 
@@ -79,7 +80,7 @@ class GSODataset:
                 self._found.append((d.name, *hit))
         if not self._found:
             raise InputError(self.root, "no GSO objects (<obj>/meshes/model.obj or <obj>/model.obj / model_0.obj)")
-        self.subset, self._rotate = subset, {}
+        self.subset, self._rotate, self._view = subset, {}, None
         if subset is not None or ids is not None:
             self._found = self._select(subset, ids)
         self.categories = dict(categories) if categories is not None else _manifest_categories(self.root)
@@ -93,7 +94,7 @@ class GSODataset:
             raise InputError("dataset gso", "give `subset` or `ids`, not both")
         if subset is not None:
             s, keep = select(subset, found, self.root)
-            self._rotate = dict(s.gt_rotate_deg)
+            self._rotate, self._view = dict(s.gt_rotate_deg), s.input_view
         else:
             if isinstance(ids, str) or not all(isinstance(i, str) for i in ids):
                 raise InputError("dataset gso", "ids must be a list of object folder names")
@@ -116,18 +117,30 @@ class GSODataset:
                     meta["subset"] = self.subset
                 if oid in self._rotate:
                     meta["syncdreamer_gt_rotate_deg"] = self._rotate[oid]
+                folder = mesh.parents[1] if layout == "official" else mesh.parent
+                image = folder / str(self._view["file"]) if self._view else None
                 try:
-                    cam = seeded_camera(mesh_vertices(mesh, GSO_FRAME), oid, self.seed)
+                    verts = mesh_vertices(mesh, GSO_FRAME)
+                    if image is not None and image.is_file():  # the subset's released input view and its camera
+                        from svrbench.datasets.gso_subsets import input_view_camera
+
+                        cam, _ = input_view_camera(verts, self._view, self._rotate.get(oid, 0.0))
+                        meta.update(camera_source=f"{self.subset} input view", view_source="dataset")
+                    else:
+                        cam, image = seeded_camera(verts, oid, self.seed), None
                 except InputError as e:  # an unreadable GT fails its own item (the runner reads meta["error"])
-                    cam, meta["error"] = None, str(e)
+                    cam, image, meta["error"] = None, None, str(e)
                 out.append(Item(oid, self.categories.get(oid, "unknown"), str(mesh), GSO_FRAME, cam,
-                                textured=tex is not None, meta=meta))
+                                None if image is None else str(image), textured=tex is not None, meta=meta))
             self._items = out
         return list(self._items)
 
     def reference_view(self, item: Item) -> View:
+        from svrbench.bench.core.imageio import read_view
         from svrbench.datasets.views import render_reference_view
 
+        if item.image_path:
+            return read_view(item.image_path, None, item.camera, source="dataset")
         return render_reference_view(item)
 
 

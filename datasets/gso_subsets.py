@@ -7,15 +7,20 @@ that many, so a partial download is not reported as the full set).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Mapping
 
+import numpy as np
+
 from svrbench.bench.core.errors import InputError
 
 SUBSETS_FILE = Path(__file__).with_name("gso_subsets.toml")
-_KEYS = {"paper", "source", "expected", "ids", "all", "gt_rotate_deg"}
+_KEYS = {"paper", "source", "expected", "ids", "all", "gt_rotate_deg", "input_view"}
+_VIEW_KEYS = {"file": str, "elevation_deg": float, "azimuth_deg": float, "distance": float, "focal_px": float,
+              "size": int}
 
 
 @dataclass(frozen=True)
@@ -27,6 +32,7 @@ class GSOSubset:
     ids: tuple[str, ...] = ()
     all: bool = False
     gt_rotate_deg: Mapping[str, float] = field(default_factory=dict)
+    input_view: Mapping[str, object] | None = None
 
 
 def _parse(name: str, d: dict, where: str) -> GSOSubset:
@@ -51,7 +57,42 @@ def _parse(name: str, d: dict, where: str) -> GSOSubset:
     rot = d.get("gt_rotate_deg", {})
     if not isinstance(rot, dict) or not all(k in ids and isinstance(v, (int, float)) for k, v in rot.items()):
         raise InputError(f"{at}.gt_rotate_deg", "must map ids of the subset to degrees")
-    return GSOSubset(name, d["paper"], d["source"], exp, tuple(ids), every, {k: float(v) for k, v in rot.items()})
+    view = d.get("input_view")
+    if view is not None:
+        if not isinstance(view, dict) or set(view) != set(_VIEW_KEYS):
+            raise InputError(f"{at}.input_view", f"must have exactly the keys {', '.join(_VIEW_KEYS)}")
+        for k, typ in _VIEW_KEYS.items():
+            v = view[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float) if typ is float else typ):
+                raise InputError(f"{at}.input_view.{k}", f"must be {typ.__name__}, got {v!r}")
+    return GSOSubset(name, d["paper"], d["source"], exp, tuple(ids), every, {k: float(v) for k, v in rot.items()},
+                     view)
+
+
+def input_view_camera(vertices: np.ndarray, view: Mapping[str, object], yaw_deg: float):
+    """(Camera, Leveling) of a subset's input view for a GT with canonical-frame ``vertices`` (GSO: +Z up
+    as shipped): the GT is bbox-centred, scaled to longest side 1 and turned by ``-yaw_deg`` about GSO's
+    +Z (eval_mesh.py transform_gt), then seen from (elevation, azimuth from +X about +Z, distance),
+    looking at the origin; expressed back in the GT's own canonical coordinates."""
+    from svrbench.bench.core.frames import frame_matrix
+    from svrbench.datasets.pinhole import leveled_camera
+
+    v = np.asarray(vertices, dtype=np.float64)
+    lo, hi = v.min(0), v.max(0)
+    centre, scale = 0.5 * (lo + hi), 1.0 / float(np.max(hi - lo))
+    fz = frame_matrix("z-up")  # GSO (z-up) -> canonical
+    a, e, d = math.radians(float(view["azimuth_deg"])), math.radians(float(view["elevation_deg"])), float(view["distance"])
+    pos = d * np.array([math.cos(a) * math.cos(e), math.sin(a) * math.cos(e), math.sin(e)])  # in GSO's z-up world
+    fwd = -pos / d
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    r0 = np.stack([right, np.cross(fwd, right), fwd])  # world -> OpenCV (x right, y down, z forward)
+    y = math.radians(-yaw_deg)
+    rz = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
+    r_cv = r0 @ rz @ fz.T  # canonical GT -> camera, up to the scale (projection ignores it)
+    t_cv = -r_cv @ centre + (-r0 @ pos) / scale
+    size = int(view["size"])
+    return leveled_camera(r_cv, t_cv, float(view["focal_px"]), size, size, d / scale)
 
 
 @lru_cache(maxsize=4)
@@ -85,4 +126,4 @@ def select(subset: str, found: Mapping[str, object], root: Path) -> tuple[GSOSub
     return s, list(s.ids)
 
 
-__all__ = ["GSOSubset", "SUBSETS_FILE", "load_subsets", "select"]
+__all__ = ["GSOSubset", "SUBSETS_FILE", "load_subsets", "select", "input_view_camera"]

@@ -85,7 +85,7 @@ def leveled_camera(r_cv: np.ndarray, t_cv: np.ndarray, focal_px: float, width: i
         c, s = abs(math.cos(roll)), abs(math.sin(roll))
         canvas = (math.ceil(width * c + height * s - 1e-6), math.ceil(width * s + height * c - 1e-6))
     fov = math.degrees(2 * math.atan(0.5 * canvas[1] / focal_px))
-    cam = Camera(probe.elevation, probe.azimuth, probe.radius, fov, canvas[0], canvas[1], probe.target)
+    cam = Camera(probe.elevation, probe.azimuth % 360.0, probe.radius, fov, canvas[0], canvas[1], probe.target)
     return cam, Leveling(roll, float(focal_px), int(width), int(height), canvas)
 
 

@@ -136,6 +136,7 @@ class Pix3DDataset:
         if not self._entries:
             raise InputError(self.index_path, "no annotations left (check categories / split)")
         self._items: list[Item] | None = None
+        self._tex: dict[Path, bool] = {}
 
     def _item(self, i: int, e, seen: set[str]) -> Item:
         where = f"{self.index_path} [{i}]"
@@ -173,7 +174,13 @@ class Pix3DDataset:
         meta["photo"], meta["photo_mask"] = str(photo), str(mask)
         direct = lev.identity
         return Item(oid, cat, gt, PIX3D_FRAME, cam, str(photo) if direct else None, str(mask) if direct else None,
-                    False, meta)
+                    self._textured(Path(gt).parent), meta)
+
+    def _textured(self, folder: Path) -> bool:
+        """Whether a model folder holds a texture image (most Pix3D models are untextured)."""
+        if folder not in self._tex:
+            self._tex[folder] = any(p.suffix.lower() in (".png", ".jpg", ".jpeg") for p in folder.iterdir())
+        return self._tex[folder]
 
     def items(self) -> list[Item]:
         if self._items is None:

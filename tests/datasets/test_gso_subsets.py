@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
 import pytest
 
 from conftest import make_asym_mesh
-from dataset_fixtures import max_nn_distance, write_obj
+from dataset_fixtures import iou, max_nn_distance, rasterize, save_png, write_obj
 from svrbench.bench.core.errors import InputError
 from svrbench.bench.core.frames import frame_matrix
 from svrbench.bench.core.meshio import load_mesh
@@ -32,6 +33,53 @@ def _flat_gso(root, names, asym_for=None):
         (root / asym_for / "model.obj").unlink()
         write_obj(root / asym_for / "model.obj", native, m.faces)
         return np.asarray(m.vertices)
+
+
+def _syncdreamer_input_view(raw, faces, yaw_deg, path):
+    """SyncDreamer's rule, written out: transform_gt (bbox centred, longest side 1, turned by -yaw about +Z),
+    camera 0 of camera-16.pkl (elevation 30, azimuth 0 at +X, distance 1.5, f 280 px, 256 px), RGBA."""
+    lo, hi = raw.min(0), raw.max(0)
+    y = math.radians(-yaw_deg)
+    rz = np.array([[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]])
+    p = ((raw - (lo + hi) / 2) / np.max(hi - lo)) @ rz.T
+    e = math.radians(30)
+    pos = 1.5 * np.array([math.cos(e), 0, math.sin(e)])
+    fwd = -pos / 1.5
+    right = np.cross(fwd, [0, 0, 1.0])
+    right /= np.linalg.norm(right)
+    pc = (p - pos) @ np.stack([right, np.cross(fwd, right), fwd]).T
+    mask = rasterize(pc[:, :2] / pc[:, 2:] * 280 + 128, pc[:, 2], faces, 256, 256)
+    rgba = np.zeros((256, 256, 4))
+    rgba[mask] = (0.3, 0.6, 0.3, 1.0)
+    save_png(path, rgba)
+    return mask
+
+
+def test_syncdreamer_gso30_input_view_and_its_camera(tmp_path):
+    from svrbench.datasets.gso_subsets import input_view_camera
+
+    s = load_subsets()["syncdreamer-gso30"]
+    _flat_gso(tmp_path, list(s.ids))
+    m = make_asym_mesh()
+    raw = np.asarray(m.vertices) @ frame_matrix("z-up")
+    (tmp_path / "turtle" / "model.obj").unlink()
+    write_obj(tmp_path / "turtle" / "model.obj", raw, m.faces)
+    alpha = _syncdreamer_input_view(raw, m.faces, s.gt_rotate_deg["turtle"], tmp_path / "turtle" / "000.png")
+    ds = load_dataset("gso", root=tmp_path, subset="syncdreamer-gso30")
+    by = {i.id: i for i in ds.items()}
+    t = by["turtle"]
+    assert t.image_path.endswith("turtle/000.png") and t.meta["view_source"] == "dataset"
+    assert by["bell"].image_path is None and by["bell"].meta["view_source"] == "rendered-from-gt"
+    g = load_mesh(t.gt_path, frame=t.gt_frame)
+    uv, z = t.camera.project(g.vertices)
+    assert iou(rasterize(uv, z, g.faces, 256, 256), alpha) > 0.97
+    assert abs(t.camera.elevation - 30) < 1e-6 and (t.camera.width, t.camera.height) == (256, 256)
+    v = ds.reference_view(t)
+    assert v.source == "dataset" and (v.mask == alpha).all()
+    # the yaw matters: the same camera without SyncDreamer's per-object turn misses the view
+    cam0, _ = input_view_camera(g.vertices, s.input_view, 0.0)
+    uv0, z0 = cam0.project(g.vertices)
+    assert iou(rasterize(uv0, z0, g.faces, 256, 256), alpha) < 0.9
 
 
 def test_syncdreamer_gso30_selects_the_30_in_order(tmp_path):

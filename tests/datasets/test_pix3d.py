@@ -55,7 +55,7 @@ def test_pix3d_mesh_canonical_and_camera_projects_onto_mask(tmp_path, rolled):
     ds = load_dataset("pix3d", root=tmp_path)
     assert ds.frame == "matrix:-1,0,0,0,1,0,0,0,-1" and "CC BY 4.0" in ds.attribution
     (it,) = ds.items()
-    assert it.id == "chair_0001" and it.category == "chair" and not it.meta.get("error")
+    assert it.id == "chair_0001" and it.category == "chair" and not it.meta.get("error") and not it.textured
     # the GT as loaded is the asymmetric mesh in its known canonical pose
     m = load_mesh(it.gt_path, frame=it.gt_frame)
     assert max_nn_distance(m.vertices, canon) < 1e-6
