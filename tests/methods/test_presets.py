@@ -40,7 +40,7 @@ scale = "longest_side"
 size = 1.0
 apply = "gt"
 [sampling]
-n = 4000
+n = 3000
 method = "uniform"
 seed = 0
 [metrics]
