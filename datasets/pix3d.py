@@ -12,7 +12,8 @@ Camera (demo.py:60-77, 146-147): the model is placed at ``rot_mat @ p + trans_ma
 axis conversion is overwritten by ``matrix_world``) and seen by a camera at the origin turned pi about
 y, i.e. looking along +z with image-right = -x and image-up = +y; horizontal sensor fit, so
 ``f_px = focal_length / 32 * width``, principal point at the image centre (Mesh R-CNN's demo.py:66 uses
-the same ``width / 32 * f``). In OpenCV terms ``x_cv = diag(-1,-1,1) (R p + t)``.
+the same ``width / 32 * f``; its structures/voxel.py:141-145 flips both image axes of the camera frame
+the same way). In OpenCV terms ``x_cv = diag(-1,-1,1) (R p + t)``.
 
 Items: the photo is the reference view (``source="photo"``) with that camera as a look-at
 :class:`Camera` aimed along the optical axis at the object origin's depth; a camera rolled about its
