@@ -112,24 +112,31 @@ def _manifold_iou(pv, pf, gv, gf) -> VolumeIoU:
     return VolumeIoU(float(inter / union), "manifold", False, None)
 
 
-def _occupancy_iou(pv, pf, gv, gf, n_points: int, seed: int, box=None) -> VolumeIoU:
+def _occupancy_iou(pv, pf, gv, gf, n_points: int, seed: int, box=None, grid: int = 0) -> VolumeIoU:
     if box is None:
         lo, hi = np.minimum(pv.min(0), gv.min(0)), np.maximum(pv.max(0), gv.max(0))
     else:
         lo, hi = box
     rng = np.random.Generator(np.random.PCG64(seed))
-    pts = lo + rng.random((int(n_points), 3)) * (hi - lo)
+    if grid > 0:  # mesh2sdf / SDFGen nodes: lo + i * (hi - lo) / grid, i = 0 .. grid-1
+        axes = [lo[k] + np.arange(grid) * (hi[k] - lo[k]) / grid for k in range(3)]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    else:
+        pts = lo + rng.random((int(n_points), 3)) * (hi - lo)
+    method = "grid" if grid > 0 else "occupancy"
     ip = inside(pv, pf, pts, rng)
     ig = inside(gv, gf, pts, rng)
     n_union = int(np.count_nonzero(ip | ig))
     if n_union == 0:
-        return VolumeIoU(None, "occupancy", True, "no sample fell inside either mesh")
+        return VolumeIoU(None, method, grid == 0, "no sample fell inside either mesh")
     iou = np.count_nonzero(ip & ig) / n_union
-    return VolumeIoU(float(iou), "occupancy", True, None, float(np.sqrt(iou * (1 - iou) / n_union)))
+    if grid > 0:
+        return VolumeIoU(float(iou), method, False, None)
+    return VolumeIoU(float(iou), method, True, None, float(np.sqrt(iou * (1 - iou) / n_union)))
 
 
 def volume_iou(pred_vertices, pred_faces, gt_vertices, gt_faces, method: str = "auto",
-               n_points: int = 100_000, seed: int = 0, box=None) -> VolumeIoU:
+               n_points: int = 100_000, seed: int = 0, box=None, grid: int = 0) -> VolumeIoU:
     """Volume IoU of pred and GT meshes.
 
     ``"manifold"``: exact booleans with manifold3d (float64 ``Mesh64``); both meshes must be
@@ -140,17 +147,22 @@ def volume_iou(pred_vertices, pred_faces, gt_vertices, gt_faces, method: str = "
     for open and non-manifold meshes; ``approximate=True`` and ``stderr`` = sqrt(p(1-p)/n_union).
     ``box`` ((3,), (3,)) lo/hi in the meshes' frame: sample there instead (ONet / ConvONet: the GT's
     unit cube padded to 1.1, ``points_iou``), so volume outside it does not count.
+    ``"grid"``: the same inside test at the ``grid``³ nodes ``lo + i * (hi - lo) / grid`` of ``box``
+    (required), as mesh2sdf's ``compute(size=grid)`` samples [-1, 1]³ (SyncDreamer / EscherNet: 64, sdf < 0):
+    deterministic, ``approximate=False`` (it is that protocol's definition, not an estimate of it).
     ``"auto"``: "manifold" when both are watertight, else ``value=None`` and the open-mesh reason.
     """
     pv, pf = _weld(*_arrays(pred_vertices, pred_faces, "pred"))
     gv, gf = _weld(*_arrays(gt_vertices, gt_faces, "gt"))
     pv, gv, c, size = _normalise(pv, gv)
-    if method == "occupancy":
+    if method == "grid" and (box is None or grid < 1):
+        raise InputError("volume_iou", "method grid needs a box and grid >= 1")
+    if method in ("occupancy", "grid"):
         if box is not None:
             box = tuple((np.asarray(b, np.float64) - c) / size for b in box)
             if not np.all(box[1] > box[0]):
                 raise InputError("volume_iou", "box must have hi > lo on every axis")
-        return _occupancy_iou(pv, pf, gv, gf, n_points, seed, box)
+        return _occupancy_iou(pv, pf, gv, gf, n_points, seed, box, grid if method == "grid" else 0)
     if method not in ("auto", "manifold"):
         raise InputError("volume_iou", f"unknown method {method!r}; use auto, manifold or occupancy")
     topo = {_topology(pf, len(pv)), _topology(gf, len(gv))}

@@ -17,8 +17,8 @@ from typing import Iterable, Mapping, Sequence
 
 from svrbench.bench.core.errors import InputError
 from svrbench.reports.run import Row, Run
-from svrbench.bench.eval.catalogue import (CAPPED_METRICS, HIGHER_IS_BETTER, PSNR_CAP_DB, metric_label,
-                                           metric_rank)
+from svrbench.bench.eval.catalogue import (CAPPED_METRICS, HIGHER_IS_BETTER, PSNR_CAP_DB, metric_direction,
+                                           metric_label, metric_rank, split_variant)
 from svrbench.reports.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, Summary, median, summarize
 
 TIME_HEADER = "time (s)"
@@ -30,12 +30,14 @@ def higher_is_better() -> dict[str, bool]:
 
 
 def _metric_sort_key(key: str) -> tuple:
-    base, _, thr = key.partition("@")
+    """Catalogue order, then threshold, then variant: a native column sits right after its aligned one."""
+    variant, plain = split_variant(key)
+    base, _, thr = plain.partition("@")
     try:
         t = float(thr) if thr else -1.0
     except ValueError:
         t = math.inf
-    return (metric_rank(key), base, t, thr)
+    return (metric_rank(key), base, t, thr, variant)
 
 
 def _pretty_reason(reason: str) -> str:
@@ -147,7 +149,8 @@ def _select(keys: Iterable[str], wanted: Sequence[str] | None) -> list[str]:
     keys = sorted(set(keys), key=_metric_sort_key)
     if not wanted:
         return keys
-    out = [k for k in keys if k in wanted or k.split("@", 1)[0] in wanted]
+    out = [k for k in keys if k in wanted or k.split("@", 1)[0] in wanted or split_variant(k)[1] in wanted
+           or split_variant(k)[1].split("@", 1)[0] in wanted]
     return out
 
 
@@ -198,7 +201,6 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
     A column's comparison set is the methods that have any record under its protocol.
     """
     protos = sorted(set(protocols) if protocols else set(run.protocols))
-    hib = higher_is_better()
     columns, stats, cells, infos = [], [], {}, []
     methods_all = sorted({r.method for r in run.records if r.protocol in protos})
     for p in protos:
@@ -212,7 +214,7 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
         keys = {k for r in recs for k in r.metrics}
         keys = {k for k in keys if "@" in k or not any(q.startswith(k + "@") for q in keys)}
         for key in _select(keys, metrics):
-            col = Column(p, key, hib.get(key.split("@", 1)[0]))
+            col = Column(p, key, metric_direction(key))
             cs, values = _column_stats(col, recs, methods, items)
             j = len(columns)
             columns.append(col)

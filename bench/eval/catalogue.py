@@ -76,15 +76,32 @@ def expand_metric_names(names, where: str) -> tuple[str, ...]:
     return tuple(out)
 
 
+VARIANTS = ("native",)  # key prefixes ("native:chamfer_l1"): the unaligned value of an aligning protocol
+
+
+def split_variant(key: str) -> tuple[str, str]:
+    """``"native:fscore@0.05"`` -> ``("native", "fscore@0.05")``; keys without a variant -> ``("", key)``."""
+    head, sep, rest = key.partition(":")
+    return (head, rest) if sep and head in VARIANTS else ("", key)
+
+
 def metric_label(key: str) -> str:
-    """``"fscore@0.05"`` -> ``"F@0.05"``; ``"chamfer_l1"`` -> ``"CD-L1"``; unknown keys unchanged."""
+    """``"fscore@0.05"`` -> ``"F@0.05"``; ``"chamfer_l1"`` -> ``"CD-L1"``; ``"native:fscore@0.05"`` ->
+    ``"F@0.05 (native)"``; unknown keys unchanged."""
+    variant, key = split_variant(key)
     base, _, thr = key.partition("@")
     label = METRICS[base].label if base in METRICS else base
-    return f"{label}@{thr}" if thr else label
+    label = f"{label}@{thr}" if thr else label
+    return f"{label} ({variant})" if variant else label
 
 
 def metric_rank(key: str) -> int:
     """Position of a (flat) metric key's base name in the catalogue; unknown names sort last."""
-    base = key.partition("@")[0]
+    base = split_variant(key)[1].partition("@")[0]
     names = [m.name for m in CATALOGUE]
     return names.index(base) if base in names else len(names)
+
+
+def metric_direction(key: str) -> bool | None:
+    """True when higher is better for a flat key (variants included), None when unknown."""
+    return HIGHER_IS_BETTER.get(split_variant(key)[1].partition("@")[0])

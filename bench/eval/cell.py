@@ -48,6 +48,7 @@ class CellResult:
     timings: dict
     notes: dict
     pred_to_gt: np.ndarray = field(repr=False)
+    distances: dict = field(default_factory=dict)  # histogram summaries ("aligned"/"native"), metrics.histogram
 
     def to_json(self) -> dict:
         """The ``svrbench evaluate --json`` object: every geometry metric key present (null with its
@@ -62,14 +63,17 @@ class CellResult:
 
 
 def evaluate_cell(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, images: ImageInputs | None = None,
-                  textured_gt: bool = False, load_s: float = 0.0) -> CellResult:
+                  textured_gt: bool = False, load_s: float = 0.0, item_id: str | None = None) -> CellResult:
     """Score ``pred`` against ``gt`` (both canonical frame, as loaded) under ``protocol``. Image metrics
-    need ``images``; without it each is null with the reason."""
+    need ``images``; without it each is null with the reason. ``item_id`` (default ``images.item.id``)
+    selects the GT's row of a per-item ``gt_rotation`` table."""
     plan = plan_protocol(protocol, textured_gt)
-    res = evaluate_meshes(pred, gt, protocol, load_s=load_s)
-    metrics = {k: v for k, v in res.metrics.items() if k in plan.geometry}
+    if item_id is None and images is not None:
+        item_id = getattr(images.item, "id", None)
+    res = evaluate_meshes(pred, gt, protocol, load_s=load_s, item_id=item_id)
+    metrics = {k: v for k, v in res.metrics.items() if k.removeprefix("native:") in plan.geometry}
     skipped = {k: v for k, v in {**plan.left_out, **res.skipped}.items()
-               if k not in GEOMETRY_METRICS or k in plan.geometry}
+               if k.removeprefix("native:") not in GEOMETRY_METRICS or k.removeprefix("native:") in plan.geometry}
     others = [m for m in GEOMETRY_METRICS if m not in plan.geometry]
     if others:
         skipped["other_metrics"] = f"not asked by protocol {protocol.name}: {', '.join(others)}"
@@ -88,7 +92,7 @@ def evaluate_cell(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, images: 
         skipped.update(im.skipped)
         notes.update(im.notes)
         timings["render_s"] = im.render_s
-    return CellResult(protocol.name, metrics, skipped, res.alignment, timings, notes, res.pred_to_gt)
+    return CellResult(protocol.name, metrics, skipped, res.alignment, timings, notes, res.pred_to_gt, res.distances)
 
 
 

@@ -1,11 +1,14 @@
 """The evaluation engine: one predicted mesh against one GT mesh under a protocol.
 
 Steps (each timed): load both meshes into the canonical frame; normalise (GT's similarity on both,
-or each its own when the protocol aligns); sample both surfaces once (area-weighted, fixed seeds);
-align (scale x yaw search + ICP) only if the protocol asks; compute the two nearest-neighbour
-distance arrays once and derive every requested metric from them. Coordinates are float64 and
-GT-centred before any distance is taken. Only requested work is done; ``skipped`` says what was
-left out and why.
+each its own, or the GT only); rotate the GT by the protocol's per-item table (SyncDreamer); take both
+point sets once by the protocol's sampling mode (``surface`` area-weighted with fixed seeds, ``vertices``
+or ``visible-depth``, optionally voxel-downsampled; :mod:`svrbench.bench.eval.points`); align only if the
+protocol asks; compute the two nearest-neighbour distance arrays once and derive every requested metric
+from them, plus a compact histogram of both directions (:mod:`svrbench.metrics.histogram`) so F-scores
+at other thresholds need no re-evaluation. With ``also_native`` the unaligned metrics come too, keyed
+``native:<metric>``. Coordinates are float64 and GT-centred before any distance is taken. Only
+requested work is done; ``skipped`` says what was left out and why.
 """
 
 from __future__ import annotations
@@ -37,10 +40,14 @@ class EvalResult:
     timings: dict
     pred_to_gt: np.ndarray = field(repr=False)
     notes: dict = field(default_factory=dict)
+    distances: dict = field(default_factory=dict)  # {"aligned"|"native": histogram summary}, see metrics.histogram
 
     def to_json(self) -> dict:
         return {"status": "ok", "protocol": self.protocol, "metrics": self.metrics, "alignment": self.alignment,
                 "skipped": self.skipped, "timings": self.timings, "notes": self.notes}
+
+
+NATIVE = "native:"  # key prefix of the unaligned metrics of a protocol with also_native
 
 
 def derive_metrics(pred_points: np.ndarray, pred_normals: np.ndarray, gt_points: np.ndarray,
@@ -48,11 +55,17 @@ def derive_metrics(pred_points: np.ndarray, pred_normals: np.ndarray, gt_points:
     """Every requested distance metric from one pair of nearest-neighbour arrays, under ``spec``'s
     conventions. Points (N,3)/(M,3) float64 in the protocol's normalised units; ``volume_iou`` is
     left None here (it needs the meshes)."""
+    return _derive(pred_points, pred_normals, gt_points, gt_normals, spec, wanted)[0]
+
+
+def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, wanted) -> tuple[dict, dict]:
+    """(metrics, histogram summary or {}) from one pair of NN arrays."""
     from svrbench import metrics as M
+    from svrbench.metrics.histogram import summarize
 
     out: dict = {m: None for m in GEOMETRY_METRICS}
     if not any(m != "volume_iou" for m in wanted):
-        return out
+        return out, {}
     nn = M.nn_distances(pred_points, gt_points)
     if "accuracy" in wanted:
         out["accuracy"] = float(M.accuracy(nn))
@@ -69,38 +82,85 @@ def derive_metrics(pred_points: np.ndarray, pred_normals: np.ndarray, gt_points:
         out["normal_consistency"] = float(M.normal_consistency(pred_normals, gt_normals, nn))
     if "hausdorff" in wanted:
         out["hausdorff"] = float(M.hausdorff(nn))
-    return out
+    return out, summarize(nn.d_pred_to_gt, nn.d_gt_to_pred, spec.fscore_op, spec.fscore_on)
 
 
 def evaluate_files(pred_path: str | Path, gt_path: str | Path, protocol: Protocol, pred_frame: str = "y-up",
-                   gt_frame: str = "y-up") -> EvalResult:
+                   gt_frame: str = "y-up", item_id: str | None = None) -> EvalResult:
     t0 = time.perf_counter()
     pred = load_mesh(pred_path, pred_frame)
     gt = load_mesh(gt_path, gt_frame)
-    return evaluate_meshes(pred, gt, protocol, load_s=time.perf_counter() - t0)
+    return evaluate_meshes(pred, gt, protocol, load_s=time.perf_counter() - t0, item_id=item_id)
 
 
-def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s: float = 0.0) -> EvalResult:
+def _axis_rotation(axis: str, deg: float) -> Similarity:
+    """A rotation by ``deg`` degrees (right-handed) about the canonical ``axis`` through the origin."""
+    a = np.radians(deg)
+    c, s = np.cos(a), np.sin(a)
+    i = "xyz".index(axis)
+    j, k = (i + 1) % 3, (i + 2) % 3
+    r = np.eye(3)
+    r[j, j], r[j, k], r[k, j], r[k, k] = c, -s, s, c
+    return Similarity(1.0, r, np.zeros(3))
+
+
+def _volume_iou(pv, pf, gv, gf, ms: MetricSpec, seed: int):
     from svrbench import metrics as M
+
+    box, grid = None, 0
+    if ms.volume_iou_method == "grid":  # mesh2sdf: a cube of side volume_iou_box at the frame's origin
+        box, grid = (np.full(3, -ms.volume_iou_box / 2), np.full(3, ms.volume_iou_box / 2)), ms.volume_iou_grid
+    elif ms.volume_iou_box > 0:  # ONet / ConvONet points_iou: the GT's normalised cube, padded
+        c = 0.5 * (gv.min(0) + gv.max(0))
+        box = (c - ms.volume_iou_box / 2, c + ms.volume_iou_box / 2)
+    return M.volume_iou(pv, pf, gv, gf, method=ms.volume_iou_method, n_points=ms.volume_iou_points, seed=seed,
+                        box=box, grid=grid)
+
+
+def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s: float = 0.0,
+                    item_id: str | None = None) -> EvalResult:
+    """``item_id`` picks the GT's row of the protocol's ``gt_rotation`` table (no rotation without it)."""
+    from svrbench.bench.eval.points import point_set
 
     wanted = protocol.geometry_metrics
     skipped = {m: f"not requested by protocol {protocol.name} / --metrics" for m in GEOMETRY_METRICS if m not in wanted}
     timings = {"load_s": load_s}
     notes = {f"{k}_cleaning": list(m.cleaning) for k, m in (("pred", pred), ("gt", gt)) if m.cleaning}
 
-    # -- normalise ----------------------------------------------------------------------------
+    # -- normalise (and the GT's per-item rotation) ---------------------------------------------
     nz = protocol.normalize
-    n_gt = normalization(gt.vertices, nz.center, nz.scale, nz.size)
-    n_pred = n_gt if nz.apply == "gt" else normalization(pred.vertices, nz.center, nz.scale, nz.size)
-    gv, pv = n_gt.apply(gt.vertices), n_pred.apply(pred.vertices)
+    cs_gt = normalization(gt.vertices, nz.center, nz.scale, nz.size, faces=gt.faces)
+    gv = cs_gt.apply(gt.vertices)
+    n_gt = cs_gt.similarity
+    if nz.apply == "gt_only":  # the prediction as given (SyncDreamer: it is in the rendering frame)
+        pv, n_pred = np.asarray(pred.vertices, np.float64), Similarity.identity()
+    else:
+        cs_pred = cs_gt if nz.apply == "gt" else normalization(pred.vertices, nz.center, nz.scale, nz.size,
+                                                               faces=pred.faces)
+        pv, n_pred = cs_pred.apply(pred.vertices), cs_pred.similarity
+    rot = protocol.gt_rotation
+    if rot is not None:
+        angle = rot.angle(item_id)
+        r = _axis_rotation(rot.axis, angle)
+        gv, n_gt = r.apply_points(gv), r @ n_gt
+        notes["gt_rotation_deg"] = float(angle) + 0.0
+        if item_id is None:
+            notes["gt_rotation"] = "no item id given: the table's default rotation"
 
-    # -- sample (only if a distance metric or the alignment needs points) ---------------------
+    # -- points (only if a distance metric or the alignment needs them) ---------------------------
     t = time.perf_counter()
     s = protocol.sampling
     if any(m != "volume_iou" for m in wanted) or protocol.alignment is not None:
-        gs = M.sample_surface(gv, gt.faces, s.n, seed=s.seed, method=s.method)
-        ps = M.sample_surface(pv, pred.faces, s.n, seed=s.seed + 1, method=s.method)
+        cams = None
+        if s.mode == "visible-depth":
+            from svrbench.bench.render.rigs import load_rig
+
+            cams = load_rig(s.rig, seed=s.seed)
+        gs = point_set(gv, gt.faces, s, s.seed, cams)
+        ps = point_set(pv, pred.faces, s, s.seed + 1, cams)
         p_pts, p_nrm = ps.points, ps.normals
+        if s.mode != "surface":
+            notes["points"] = {"mode": s.mode, "pred": len(ps), "gt": len(gs), **({"voxel": s.voxel} if s.voxel else {})}
     else:
         gs = ps = p_pts = p_nrm = None
         skipped["sampling"] = "no distance metric and no alignment asked"
@@ -122,24 +182,34 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
         skipped["alignment"] = f"protocol {protocol.name} does not align"
     timings["align_s"] = time.perf_counter() - t
 
-    # -- metrics from one pair of NN arrays ---------------------------------------------------
+    # -- metrics from one pair of NN arrays (and the unaligned pair with also_native) -------------
     t = time.perf_counter()
     ms = protocol.metrics
-    out = (derive_metrics(p_pts, p_nrm, gs.points, gs.normals, ms, wanted) if gs is not None
-           else {m: None for m in GEOMETRY_METRICS})
+    distances: dict = {}
+    if gs is not None:
+        out, distances["aligned" if alignment is not None else "native"] = _derive(
+            p_pts, p_nrm, gs.points, gs.normals, ms, wanted)
+    else:
+        out = {m: None for m in GEOMETRY_METRICS}
+    native = protocol.also_native and alignment is not None
+    if native:
+        nat, distances["native"] = _derive(ps.points, ps.normals, gs.points, gs.normals, ms, wanted)
+    distances = {k: v for k, v in distances.items() if v}
     if "volume_iou" in wanted:
-        box = None
-        if ms.volume_iou_box > 0:  # ONet / ConvONet points_iou: the GT's normalised cube, padded
-            c = 0.5 * (gv.min(0) + gv.max(0))
-            box = (c - ms.volume_iou_box / 2, c + ms.volume_iou_box / 2)
-        v = M.volume_iou(aligned.apply_points(pv), aligned.apply_faces(pred.faces), gv, gt.faces,
-                         method=ms.volume_iou_method, n_points=ms.volume_iou_points, seed=s.seed, box=box)
+        v = _volume_iou(aligned.apply_points(pv), aligned.apply_faces(pred.faces), gv, gt.faces, ms, s.seed)
         out["volume_iou"] = None if v.value is None else float(v.value)
         if v.value is None:
             skipped["volume_iou"] = v.reason
         elif v.approximate:
             notes["volume_iou"] = f"approximate ({v.method})"
+        if native:
+            vn = _volume_iou(pv, pred.faces, gv, gt.faces, ms, s.seed)
+            nat["volume_iou"] = None if vn.value is None else float(vn.value)
+            if vn.value is None:
+                skipped[NATIVE + "volume_iou"] = vn.reason
+    if native:
+        out.update({NATIVE + k: v for k, v in nat.items() if k in wanted})
     timings["metrics_s"] = time.perf_counter() - t
 
-    pred_to_gt = (n_gt.similarity.inverse() @ aligned @ n_pred.similarity).matrix
-    return EvalResult(protocol.name, out, alignment, skipped, timings, pred_to_gt, notes)
+    pred_to_gt = (n_gt.inverse() @ aligned @ n_pred).matrix
+    return EvalResult(protocol.name, out, alignment, skipped, timings, pred_to_gt, notes, distances)

@@ -24,14 +24,33 @@ class Normalize:
     center: str = "bbox"
     scale: str = "longest_side"
     size: float = 1.0
-    apply: str = "gt"  # "gt": GT's similarity on both; "each": each mesh its own (then align)
+    apply: str = "gt"  # "gt": GT's similarity on both; "each": each mesh its own (then align); "gt_only": GT only, prediction as given
+
+
+@dataclass(frozen=True)
+class GtRotation:
+    """A per-item rotation of the GT after normalisation (SyncDreamer's ``get_gt_rotate_angle`` table):
+    ``degrees`` ((item id, angle), ...), applied as a rotation of ``sign * angle`` about the canonical
+    ``axis`` through the origin; items not in the table get ``default`` (MatchPropMesh: every GSO mesh
+    -90 deg about y)."""
+
+    axis: str = "y"
+    sign: float = 1.0
+    degrees: tuple = ()
+    default: float = 0.0
+
+    def angle(self, item_id: str | None) -> float:
+        return self.sign * dict(self.degrees).get(item_id, self.default)
 
 
 @dataclass(frozen=True)
 class Sampling:
-    n: int = 100_000
+    n: int = 100_000  # surface samples per mesh (mode "surface" only)
     method: str = "uniform"
     seed: int = 0
+    mode: str = "surface"  # "surface" (area-weighted), "vertices", "visible-depth" (bench.eval.points)
+    rig: str = ""  # visible-depth: the rig whose cameras render the depth maps (bench/render/rigs.toml)
+    voxel: float = 0.0  # > 0: voxel-downsample the points at this pitch (open3d's rule)
 
 
 @dataclass(frozen=True)
@@ -46,6 +65,7 @@ class MetricSpec:
     volume_iou_method: str = "auto"
     volume_iou_points: int = 100_000
     volume_iou_box: float = 0.0  # occupancy IoU: 0 = union bbox; > 0 = cube of this side (normalised frame) at the GT bbox centre
+    volume_iou_grid: int = 0  # method "grid": inside test at the nodes lo + i * side / grid of a cube of side volume_iou_box at the origin (mesh2sdf)
 
 
 @dataclass(frozen=True)
@@ -82,12 +102,23 @@ class Protocol:
     image: ImageSpec | None = None
     source: str = ""
     version: int = 1  # the preset's own version: part of every record's cache key
+    gt_rotation: GtRotation | None = None
+    also_native: bool = False  # with alignment: the unaligned ("native:") metrics too, side by side
 
     def fingerprint(self) -> str:
-        """sha256 of every setting (version included): records of a changed protocol are recomputed."""
+        """sha256 of every setting (version included): records of a changed protocol are recomputed.
+        Settings added after schema 2 are left out while at their defaults, so older keys stay valid."""
         from dataclasses import asdict
 
-        return digest({k: v for k, v in asdict(self).items() if k != "source"})
+        d = {k: v for k, v in asdict(self).items() if k != "source"}
+        for k in ("gt_rotation", "also_native"):
+            if not d[k]:
+                del d[k]
+        for sec, keys in (("sampling", _NEW_SAMPLING), ("metrics", _NEW_METRICS)):
+            for key, default in keys.items():
+                if d[sec].get(key) == default:
+                    del d[sec][key]
+        return digest(d)
 
     @property
     def geometry_metrics(self) -> tuple[str, ...]:
@@ -113,14 +144,16 @@ class Protocol:
 
 
 # ---- validation ------------------------------------------------------------------------------
+_NEW_SAMPLING = {"mode": "surface", "rig": "", "voxel": 0.0}
+_NEW_METRICS = {"volume_iou_grid": 0}
 _TOP = {"name": str, "version": int, "title": str, "paper": str, "code": str, "approximate": bool, "notes": str, "units": str,
-        "normalize": dict, "sampling": dict, "alignment": dict, "metrics": dict, "image": dict}
+        "normalize": dict, "sampling": dict, "alignment": dict, "metrics": dict, "image": dict, "gt_rotation": dict}
 _CHOICES = {
-    "normalize.center": CENTERS, "normalize.scale": SCALES, "normalize.apply": ("gt", "each"),
-    "sampling.method": ("uniform", "poisson"),
+    "normalize.center": CENTERS, "normalize.scale": SCALES, "normalize.apply": ("gt", "each", "gt_only"),
+    "sampling.method": ("uniform", "poisson"), "sampling.mode": ("surface", "vertices", "visible-depth"),
     "metrics.chamfer_l1_combine": ("mean", "sum"), "metrics.chamfer_l2_combine": ("mean", "sum"),
     "metrics.fscore_op": ("<=", "<"), "metrics.fscore_on": ("distance", "squared"),
-    "metrics.volume_iou_method": ("auto", "manifold", "occupancy"),
+    "metrics.volume_iou_method": ("auto", "manifold", "occupancy", "grid"),
     "image.background": ("white", "black"), "image.alpha": ("blend", "hard"), "image.lpips_net": ("alex", "vgg"),
     "image.clip_mode": ("reference", "paired"), "image.ssim": ("skimage", "gaussian"),
     "image.resize": ("area", "bicubic"),
@@ -128,7 +161,8 @@ _CHOICES = {
 _ELEMENT = {"metrics.names": str, "metrics.fscore_thresholds": float, "image.rigs": str, "image.metrics": str,
             "image.novel_metrics": str}
 _POSITIVE = {"sampling.n", "metrics.volume_iou_points", "image.size", "normalize.size", "metrics.chamfer_l2_scale"}
-_NON_NEGATIVE = {"image.spp", "image.lpips_size", "image.psnr_size", "metrics.volume_iou_box"}
+_NON_NEGATIVE = {"image.spp", "image.lpips_size", "image.psnr_size", "metrics.volume_iou_box", "sampling.voxel",
+                 "metrics.volume_iou_grid"}
 
 
 def _typed(value, typ, where: str, element=None):
@@ -190,9 +224,21 @@ def parse_protocol(data: Mapping[str, Any], where: str) -> Protocol:
     sampling = _section(Sampling, data.get("sampling", {}), "sampling", where)
     if sampling.n < 1:
         raise InputError(f"{where}: sampling.n", "must be >= 1")
+    if sampling.mode == "visible-depth":
+        from svrbench.bench.render.rigs import RIG_NAMES, rig_spec
+
+        if sampling.rig not in RIG_NAMES or rig_spec(sampling.rig).kind == "reference":
+            raise InputError(f"{where}: sampling.rig", f"visible-depth needs a camera rig, one of "
+                             f"{', '.join(r for r in RIG_NAMES if rig_spec(r).kind != 'reference')}; got {sampling.rig!r}")
+    if metrics.volume_iou_method == "grid" and not (metrics.volume_iou_grid > 0 and metrics.volume_iou_box > 0):
+        raise InputError(f"{where}: metrics.volume_iou_grid", "method grid needs volume_iou_grid > 0 and volume_iou_box > 0")
     alignment = data.get("alignment")
+    also_native = False
     if alignment is not None:
         alignment = dict(alignment)
+        also_native = alignment.pop("also_native", False)
+        if not isinstance(also_native, bool):
+            raise InputError(f"{where}: alignment.also_native", f"must be bool, got {also_native!r}")
         if not alignment.pop("enabled", True):
             alignment = None
         else:
@@ -221,7 +267,25 @@ def parse_protocol(data: Mapping[str, Any], where: str) -> Protocol:
         name=data["name"], title=data.get("title", data["name"]), paper=data["paper"], code=data.get("code", ""),
         approximate=data.get("approximate", False), notes=data.get("notes", ""), units=data.get("units", ""),
         normalize=_section(Normalize, data.get("normalize", {}), "normalize", where),
-        sampling=sampling, alignment=alignment, metrics=metrics, image=image, source=where, version=data.get("version", 1))
+        sampling=sampling, alignment=alignment, metrics=metrics, image=image, source=where, version=data.get("version", 1),
+        gt_rotation=_gt_rotation(data.get("gt_rotation"), where), also_native=bool(also_native and alignment is not None))
+
+
+def _gt_rotation(table, where: str) -> GtRotation | None:
+    if table is None:
+        return None
+    unknown = set(table) - {"axis", "sign", "degrees", "default"}
+    if unknown:
+        raise InputError(f"{where}: gt_rotation.{sorted(unknown)[0]}", "unknown key; known keys: axis, sign, degrees, default")
+    axis = table.get("axis", "y")
+    if axis not in ("x", "y", "z"):
+        raise InputError(f"{where}: gt_rotation.axis", f"{axis!r} is not one of x, y, z")
+    sign = _typed(table.get("sign", 1.0), float, f"{where}: gt_rotation.sign")
+    degrees = table.get("degrees", {})
+    if not isinstance(degrees, dict):
+        raise InputError(f"{where}: gt_rotation.degrees", "must be a table item id -> degrees")
+    pairs = tuple(sorted((str(k), _typed(v, float, f"{where}: gt_rotation.degrees.{k}")) for k, v in degrees.items()))
+    return GtRotation(axis, sign, pairs, _typed(table.get("default", 0.0), float, f"{where}: gt_rotation.default"))
 
 
 def protocol_names() -> list[str]:

@@ -68,10 +68,14 @@ class Record(_SchemaFile):
     ``method``: {id, label, version, spec}; ``item``: {id, category, dataset, dataset_version};
     ``protocol``: {name, version, approximate, paper}; ``metrics``: metric -> value (``fscore`` ->
     {threshold: percent}), null where not computed, with the reason in ``skipped``; ``timings`` (s);
-    ``alignment``: the fitted transform or None; ``trace``: [{elapsed_s, label, mesh_path, metrics}].
+    ``alignment``: the fitted transform or None; ``trace``: [{elapsed_s, label, mesh_path, metrics}];
+    ``distances`` (schema 3): {"aligned"|"native": cumulative histograms of both NN-distance directions}
+    (``svrbench.metrics.histogram``), so F-scores at other thresholds need no re-evaluation. Schema-2
+    files load with ``distances`` empty.
     """
 
-    SCHEMA = 2
+    SCHEMA = 3
+    READS = (2, 3)
 
     key: str
     status: str
@@ -91,6 +95,7 @@ class Record(_SchemaFile):
     reference_view: str | None = None
     svrbench: Mapping[str, Any] = field(default_factory=lambda: provenance()["svrbench"])
     machine: Mapping[str, Any] = field(default_factory=lambda: provenance()["machine"])
+    distances: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
         if self.status not in STATUSES:
@@ -111,12 +116,12 @@ class Record(_SchemaFile):
         """The record of decoded JSON; ValueError naming what is wrong (schema, status, names, types)."""
         if not isinstance(data, Mapping):
             raise ValueError("not a JSON object")
-        if data.get("schema") != cls.SCHEMA:
-            raise ValueError(f"schema {data.get('schema')!r}, expected {cls.SCHEMA}")
+        if data.get("schema") not in cls.READS:
+            raise ValueError(f"schema {data.get('schema')!r}, expected one of {cls.READS}")
         for key, sub in (("method", "id"), ("item", "id"), ("protocol", "name")):
             _name(data, key, sub)
         kw = {f.name: data[f.name] for f in fields(cls) if f.name in data}
-        for key in ("metrics", "skipped", "timings", "hashes", "notes"):
+        for key in ("metrics", "skipped", "timings", "hashes", "notes", "distances"):
             kw[key] = _mapping(data, key)
         trace = data.get("trace") or []
         if not isinstance(trace, list):
