@@ -1,9 +1,12 @@
-"""``svrbench table RUN_DIR [--out DIR] [--format csv,md,tex,html] [--metrics ...] [--paper ...]``.
+"""``svrbench table RUN_DIR [--out DIR] [--format csv,md,tex,html] [--metrics ...] [--paper ...] [--fscore-curve [T ...]]``.
 
 Writes ``main.{csv,md,tex}`` (the wide table), one ``protocol_<name>.{csv,md,tex}`` per protocol,
 ``report.html`` and one ``paper_<id>.{csv,md,tex}`` per published table (``reports/published/``: the
 paper's values beside this run's) into ``--out`` (default ``RUN_DIR/tables``), and prints one compact
 table per protocol to stdout. Unreadable record files are counted on stderr and listed in the report.
+``--fscore-curve [T ...]`` instead prints precision / recall / F over thresholds (default 0.005 ... 0.5)
+re-aggregated from the records' distance histograms, without evaluating again, and writes
+``fscore_curve.csv`` (``svrbench.reports.curves``).
 """
 
 from __future__ import annotations
@@ -28,13 +31,46 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resamples", type=int, default=None, help="bootstrap resamples (default 10000)")
     parser.add_argument("--paper", default="all", metavar="IDS",
                         help="comma-separated published tables to write beside ours (default all; 'none' to skip)")
+    parser.add_argument("--fscore-curve", nargs="*", type=float, default=None, metavar="T",
+                        help="print precision/recall/F at these thresholds (default 0.005 0.01 0.02 0.05 0.1 0.2 0.5) "
+                             "from the records' distance histograms, no re-evaluation; writes fscore_curve.csv")
 
 
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name)
 
 
+def _curves(args: argparse.Namespace) -> int:
+    import io
+    import math
+
+    from svrbench.bench.core.jsonio import write_text_atomic
+    from svrbench.reports.curves import DEFAULT_THRESHOLDS, build_curves, curves_csv_rows, curves_text
+    from svrbench.reports.formats import SafeCsvWriter
+    from svrbench.reports.run import load_run
+
+    ts = tuple(args.fscore_curve) or DEFAULT_THRESHOLDS
+    if any(not (math.isfinite(t) and t > 0) for t in ts):
+        raise InputError("--fscore-curve", "thresholds must be positive finite numbers")
+    curves = build_curves(load_run(args.run_dir), ts)
+    out = Path(args.out) if args.out else Path(args.run_dir) / "tables"
+    buf = io.StringIO()
+    w = SafeCsvWriter(buf)
+    for row in curves_csv_rows(curves):
+        w.writerow(row)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out / "fscore_curve.csv", buf.getvalue())
+    except OSError as e:
+        raise InputError(out, f"cannot write fscore_curve.csv: {e.strerror or e}") from e
+    sys.stdout.write(curves_text(curves))
+    print(f"svrbench table: wrote {out / 'fscore_curve.csv'}", file=sys.stderr)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "fscore_curve", None) is not None:
+        return _curves(args)
     from svrbench.bench.core.jsonio import write_text_atomic
     from svrbench.reports.html import render_report
     from svrbench.reports.run import load_run
