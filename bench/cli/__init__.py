@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("svrbench.bench.cli.run", "run a benchmark config (methods x items x protocols)"),
     "table": ("svrbench.bench.cli.table", "write CSV / Markdown / LaTeX tables and an HTML report for a run"),
     "report": ("svrbench.bench.cli.report", "write the static HTML report of a run (renders, 3D viewer, figures)"),
+    "app": ("svrbench.bench.cli.app", "local web app: pick or upload an image, segment, reconstruct, view in 3D"),
     "render": ("svrbench.bench.cli.render", "render a mesh with a camera rig (mitsuba)"),
     "compare-images": ("svrbench.bench.cli.compare_images", "image metrics between two images"),
     "import": ("svrbench.bench.cli.import_outputs", "register a preset method's outputs made elsewhere for evaluation"),
