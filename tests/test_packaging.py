@@ -72,6 +72,7 @@ def test_wheel_from_a_clean_tree_installs_and_runs(tmp_path):
     assert expected <= packages, sorted(expected - packages)
     assert not [n for n in names if n.startswith("svrbench/bench/perf")]
     assert "svrbench/bench/eval/protocols/onet.toml" in names and "svrbench/bench/render/rigs.toml" in names
+    assert "svrbench/methods/presets/triposr.toml" in names and "svrbench/datasets/gso_subsets.toml" in names
 
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
@@ -93,4 +94,4 @@ def test_wheel_from_a_clean_tree_installs_and_runs(tmp_path):
             "sys.exit(main(['methods']))\n")
     out = subprocess.run([str(py), "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "one2345-oracle" in out.stdout and "hull1v" in out.stdout
+    assert "one2345-oracle" in out.stdout and "hull1v" in out.stdout and "triposr" in out.stdout

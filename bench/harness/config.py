@@ -7,7 +7,7 @@ seed = 0
 workers = 2              # parallel (method, item) tasks, 1..256
 timeout_s = 600          # per-item default (s), finite, > 0 and <= 7 days; a method may set its own
 [dataset]
-name = "folder"          # "synthetic", "folder", "gso"
+name = "folder"          # a registered dataset: synthetic, folder, gso, pix3d, ...
 path = "some/meshes"     # relative to the config file's folder, else the working directory
 frame = "y-up"           # declared frame of the GT meshes (folder)
 limit = 0                # first N items only (0: all; >= 0)
@@ -171,7 +171,9 @@ def parse_config(data: Mapping[str, Any], source: str, base_dir: Path) -> RunCon
         raise InputError(w, "missing [dataset] table")
     _check(ds, _DATASET_KEYS, f"{w}: dataset")
     if "name" not in ds:
-        raise InputError(f"{w}: dataset.name", "missing (synthetic, folder or gso)")
+        from svrbench.datasets.registry import DATASETS
+
+        raise InputError(f"{w}: dataset.name", f"missing (one of {', '.join(DATASETS.names())})")
     for k in ("limit", "seed"):
         if k in ds:
             _in_range(ds[k], f"dataset.{k}", f"{w}: dataset.{k}")
