@@ -7,10 +7,11 @@ so an interrupted sweep resumes):
 - ``table1``: the paper's Table 1 analogue. ``gt-perturbed`` init (hull1v mesh, GT viewpoint plus a
   perturbation of d degrees on elevation *and* azimuth, d in -15, -10, -5, 5, 10, 15), with and
   without self-calibration (``camera.lr_deg = 0``), plus the unperturbed run of each.
-- ``init``: initialisation ablation (the paper's Fig. 4 and Fig. 6): ellipsoid, hull1v, the learned
-  base model (``occnet-procedural-ours``) and gt-perturbed (d = 0), each with and without the radius
-  pre-optimisation (``camera.pre_iters = 0``).
-- ``iters``: error against run time: 50, 100, 200, 400, 800 iterations at tet grids 24 and 32.
+- ``init``: initialisation ablation (the paper's Fig. 4 and Fig. 6): ellipsoid, hull1v and the learned
+  base model (``occnet-procedural-ours``), each with and without the radius pre-optimisation
+  (``camera.pre_iters = 0``). (gt-perturbed at d = 0 is hull1v's mesh at the GT camera, which is what
+  hull1v already starts from, so it is the ``table1`` reference run.)
+- ``iters``: error against run time: 50, 100, 200, 400 iterations at tet grids 24 and 32.
 - ``ood``: the out-of-distribution repair claim: base-model init, then adaptation, on GSO objects.
 
 Every job fixes the iteration count and switches the time budget off (``optim.time_budget_s = 0``)
@@ -67,14 +68,14 @@ def jobs(sweep: str) -> list[tuple[str, list[str]]]:
                                 sets=("camera.lr_deg=0.0",)))
     elif sweep == "init":
         for ds, item in INIT_ITEMS:
-            for init in ("ellipsoid", "hull1v", "occnet-procedural-ours", "gt-perturbed"):
+            for init in ("ellipsoid", "hull1v", "occnet-procedural-ours"):
                 for pre in (True, False):
                     sets = () if pre else ("camera.pre_iters=0",)
                     out.append(_job(f"{item}|{init}|{'pre' if pre else 'nopre'}", ds, item, init=init, sets=sets))
     elif sweep == "iters":
         ds, item = ITER_ITEM
         for res in (24, 32):
-            for n in (50, 100, 200, 400, 800):
+            for n in (50, 100, 200, 400):
                 out.append(_job(f"{item}|grid={res}|iters={n}", ds, item, sets=(f"grid.resolution={res}",),
                                 iterations=n))
     elif sweep == "ood":
