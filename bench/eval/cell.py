@@ -96,7 +96,7 @@ def evaluate_cell(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, images: 
 
 
 
-def evaluate_trace(trace, frame: str, gt: LoadedMesh, protocol: Protocol) -> list[dict]:
+def evaluate_trace(trace, frame: str, gt: LoadedMesh, protocol: Protocol, item_id: str | None = None) -> list[dict]:
     """An iterative method's anytime trace, each step's mesh scored on the protocol's geometry metrics:
     ``[{mesh_path, elapsed_s, label, metrics}]`` (``metrics`` empty when the protocol asks none, and a
     step whose mesh cannot be read or scored keeps ``error`` instead). Error against run time, per item."""
@@ -109,7 +109,7 @@ def evaluate_trace(trace, frame: str, gt: LoadedMesh, protocol: Protocol) -> lis
         entry = dict(step)
         if plan.geometry:
             try:
-                res = evaluate_meshes(load_mesh(step["mesh_path"], frame), gt, protocol)
+                res = evaluate_meshes(load_mesh(step["mesh_path"], frame), gt, protocol, item_id=item_id)
                 entry["metrics"] = {k: v for k, v in res.metrics.items() if k in plan.geometry}
             except (SvrbenchError, ValueError) as e:
                 entry["error"] = str(e)

@@ -235,3 +235,12 @@ def test_protocols_cli_names_the_point_mode_and_the_native_columns(capsys):
     assert z["alignment_mode"] == "so3" and z["native_too"] and "native:fscore" in z["metrics"]
     assert main(["protocols"]) == 0
     assert "visible-depth rig=syncdreamer_16 voxel=0.01" in capsys.readouterr().out
+
+
+def test_syncdreamer_rotation_table_agrees_with_the_gso30_subset_data():
+    """The preset's table (eval_mesh.py:153-166) and the dataset's copy (datasets/gso_subsets.toml) are one table."""
+    from svrbench.datasets.gso_subsets import load_subsets
+
+    rot = load_protocol("syncdreamer_gso30").gt_rotation
+    data = dict(load_subsets()["syncdreamer-gso30"].gt_rotate_deg)
+    assert dict(rot.degrees) == data and rot.sign == -1.0 and rot.axis == "y" and len(data) == 19
