@@ -28,21 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-figures", action="store_true", help="no work-precision figures")
 
 
-def progress(iterable, desc: str, total: int):
-    """A tqdm bar on a terminal; otherwise one line per step on stderr."""
-    if sys.stderr.isatty():
-        from tqdm import tqdm
-
-        return tqdm(iterable, desc=desc, total=total, unit="item", file=sys.stderr)
-
-    def lines():
-        for i, x in enumerate(iterable, 1):
-            print(f"{desc}: {i}/{total} {x}", file=sys.stderr, flush=True)
-            yield x
-    return lines()
-
-
 def run(args: argparse.Namespace) -> int:
+    from svrbench.bench.core.progress import progress
     from svrbench.reports.pages import build_site
     from svrbench.reports.run import load_run
 
@@ -59,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         res = build_site(run_data, out, renders=not args.no_renders, viewer=not args.no_viewer, rig=args.rig,
                          views=args.views, size=args.size, align_protocol=args.align_protocol,
-                         figures=not args.no_figures, progress=progress)
+                         figures=not args.no_figures, progress=lambda it, desc, n: progress(it, desc, n, "item"))
     except OSError as e:
         raise InputError(out, f"cannot write the report: {e.strerror or e}") from e
     for n in res["notes"]:

@@ -165,6 +165,9 @@ class Runner:
             os.environ["SVRBENCH_MITSUBA_VARIANT"] = _variant()  # probe once here, not in every worker
         fn = (functools.partial(_run_in_worker, _portable(self.cfg), self.provenance)
               if not isinstance(self.executor, InlineExecutor) else self._task)
+        from svrbench.bench.core.progress import Progress
+
+        bar = Progress(n, "svrbench run", unit="task") if self.progress else None  # a bar on a TTY, else a line per task
         for i, oc in enumerate(self.executor.run(fn, tasks, _timeout_of), 1):
             task = oc.task
             if oc.status == "done":
@@ -183,10 +186,11 @@ class Runner:
                         summary.unwritten.append(f"{path}: could not be written (see the task's log)")
                         print(f"svrbench run: warning: record {path} could not be written; that cell is not saved",
                               file=sys.stderr, flush=True)
-            if self.progress:
+            if bar is not None:
                 st = ",".join(sorted({r.status for r in recs if r})) or oc.status
-                print(f"[{i}/{n}] {task.method.label} {task.item.id}: {st} ({oc.elapsed_s:.1f} s)", file=sys.stderr,
-                      flush=True)
+                bar.step(f"{task.method.label} {task.item.id}: {st} ({oc.elapsed_s:.1f} s)")
+        if bar is not None:
+            bar.close()
         summary.wall_s = time.perf_counter() - t0
         self._write_run_json(summary, finished=True)
         return summary

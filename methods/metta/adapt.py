@@ -190,7 +190,9 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
     t0, bad, it = time.perf_counter(), 0, 0
     t_origin = t0 if t_origin is None else t_origin
     budget = float(o["time_budget_s"])
-    for it in range(n_iter):
+    from svrbench.bench.core.progress import progress
+
+    for it in progress(range(n_iter), "metta adapt", n_iter, unit="it", every=0):  # a bar on a TTY, else one line
         if it == drop_at:
             for g in opt_geo.param_groups:
                 g["lr"] = o["geo_lr"] * o["geo_lr_drop"]

@@ -159,3 +159,19 @@ def test_decimate_and_alignment_composition():
     moved.export(tmp / "pred.ply")
     t = pred_to_gt(str(tmp / "pred.ply"), "y-up", str(tmp / "gt.ply"), "y-up", P, np.eye(4))
     assert np.allclose(t[:3, :3], np.eye(3) / 3) and np.allclose(t[:3, 3], [-5 / 3, 0, 0])
+
+
+def test_cli_report_prints_index_and_a_line_per_item(tmp_path, capsys):
+    from svrbench.bench.cli import main
+
+    run = tmp_path / "run"
+    for item in ("a", "b"):
+        Record(key="k", status="ok", method={"id": "x", "label": "m"}, item={"id": item},
+               protocol={"name": "onet", "version": 1}, metrics={"chamfer_l1": 0.1}).save(run)
+    assert main(["report", str(run), "--no-renders", "--no-viewer", "--no-figures"]) == 0
+    out = capsys.readouterr()
+    assert out.out.strip() == (run / "report" / "index.html").resolve().as_uri()
+    assert [ln.split(" (")[0] for ln in out.err.splitlines() if ln.startswith("report items")] == \
+        ["report items [1/2] a", "report items [2/2] b"]
+    assert main(["report", str(run), "--size", "5"]) == 2  # bad option: one line, exit 2
+    assert "--size" in capsys.readouterr().err
