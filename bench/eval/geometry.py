@@ -120,6 +120,7 @@ def _volume_iou(pv, pf, gv, gf, ms: MetricSpec, seed: int):
 def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s: float = 0.0,
                     item_id: str | None = None) -> EvalResult:
     """``item_id`` picks the GT's row of the protocol's ``gt_rotation`` table (no rotation without it)."""
+    from svrbench.bench.eval.gtcache import gt_point_set
     from svrbench.bench.eval.points import point_set
 
     wanted = protocol.geometry_metrics
@@ -156,7 +157,7 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
             from svrbench.bench.render.rigs import load_rig
 
             cams = load_rig(s.rig, seed=s.seed)
-        gs = point_set(gv, gt.faces, s, s.seed, cams)
+        gs = gt_point_set(gv, gt.faces, s, s.seed, cams)  # the GT's: shared by methods and protocols, eval.gtcache
         ps = point_set(pv, pred.faces, s, s.seed + 1, cams)
         p_pts, p_nrm = ps.points, ps.normals
         if s.mode != "surface":

@@ -81,10 +81,12 @@ def _watch_driver(pid: int, token: str | None, poll_s: float = 0.5) -> None:
             os._exit(137)
 
 
-def _child(fn, task, conn, driver: tuple[int, str | None] | None = None) -> None:
+def _child(fn, task, conn, driver: tuple[int, str | None] | None = None, env: dict | None = None) -> None:
     import threading
 
     from svrbench.bench.core.procs import become_subreaper
+
+    os.environ.update(env or {})  # the driver's SVRBENCH_* (a forkserver child has the server's environment)
 
     os.setpgid(0, 0)  # own process group: a timeout kills what the task started too
     become_subreaper()  # orphaned grandchildren stay in this tree, so a timeout finds them
@@ -112,13 +114,14 @@ class LocalProcessExecutor:
         from svrbench.bench.core.procs import start_time
 
         driver = (os.getpid(), start_time(os.getpid()))
+        env = {k: v for k, v in os.environ.items() if k.startswith("SVRBENCH_")}
         pending = list(tasks)
         running: list[tuple[Any, Any, Any, float, float]] = []  # task, process, conn, start, timeout
         while pending or running:
             while pending and len(running) < self.workers:
                 t = pending.pop(0)
                 recv, send = self._ctx.Pipe(duplex=False)
-                p = self._ctx.Process(target=_child, args=(fn, t, send, driver), daemon=True)
+                p = self._ctx.Process(target=_child, args=(fn, t, send, driver, env), daemon=True)
                 p.start()
                 send.close()
                 running.append((t, p, recv, time.perf_counter(), float(timeout_of(t))))

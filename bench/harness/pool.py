@@ -14,7 +14,8 @@ timeout has its worker's process group and whole tree killed ("timeout"); either
 a replacement worker. External commands run in their own sessions (``methods.external``) and die
 with the worker (parent-death signal); each worker is its own process group and a child subreaper and
 watches the driver, so workers die with the driver, even after ``kill -9``. ``max_tasks`` recycles a
-worker after that many tasks (None: never). ``fn`` and tasks must be picklable.
+worker after that many tasks (None: never). ``fn`` and tasks must be picklable. Each task runs with the
+driver's current ``SVRBENCH_*`` environment variables.
 """
 
 from __future__ import annotations
@@ -67,6 +68,12 @@ def isolated():
             torch.set_num_threads(threads)
 
 
+def driver_env() -> dict:
+    """The driver's ``SVRBENCH_*`` variables, set in each task (a forkserver's children inherit the
+    environment the server started with, not the driver's current one)."""
+    return {k: v for k, v in os.environ.items() if k.startswith("SVRBENCH_")}
+
+
 def _reap_leftovers() -> None:
     """Kill every descendant a task left running (orphans re-parent here: the worker is a subreaper)
     and reap the zombies, so the next task starts with no process of the last one alive."""
@@ -87,7 +94,7 @@ def _reap_leftovers() -> None:
 
 
 def _worker_main(conn, driver: tuple[int, str | None] | None) -> None:
-    """A worker's loop: receive ``(fn, task)``, run it isolated, send ``(status, value, error)``;
+    """A worker's loop: receive ``(fn, task, env)``, run it isolated with ``env`` set, send ``(status, value, error)``;
     ``None`` ends the loop."""
     import threading
 
@@ -104,9 +111,10 @@ def _worker_main(conn, driver: tuple[int, str | None] | None) -> None:
             break
         if msg is None:
             break
-        fn, task = msg
+        fn, task, env = msg
         try:
             with isolated():
+                os.environ.update(env)
                 reply = ("done", fn(task), None)
         except BaseException as e:  # noqa: BLE001 (the task's failure is its outcome; the worker goes on)
             reply = ("crashed", None, f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}")
@@ -167,6 +175,7 @@ class WorkerPool:
         from svrbench.bench.core.procs import start_time
 
         driver = (os.getpid(), start_time(os.getpid()))
+        env = driver_env()
         pending = list(tasks)
         self.started = 0
         slots = [self._spawn(driver) for _ in range(min(self.workers, len(pending)))]
@@ -179,7 +188,7 @@ class WorkerPool:
                             s = slots[i] = self._spawn(driver)
                         t = pending.pop(0)
                         try:
-                            s.conn.send((fn, t))
+                            s.conn.send((fn, t, env))
                         except OSError:  # the idle worker died: replace it, retry the task
                             self._retire(s, kill=True)
                             slots[i] = self._spawn(driver)

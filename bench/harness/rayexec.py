@@ -22,6 +22,7 @@ import time
 from typing import Any, Mapping
 
 from svrbench.bench.harness.executors import Outcome
+from svrbench.bench.harness.pool import driver_env
 
 
 def ray_options(resources: Mapping[str, Any] | None) -> dict:
@@ -87,7 +88,7 @@ class RayExecutor:
 
         remote = ray.remote(max_retries=0)(_in_ray_worker)
         fn_ref = ray.put(fn)
-        env = {k: v for k, v in os.environ.items() if k.startswith("SVRBENCH_")}
+        env = driver_env()
         flight: dict = {}  # ref -> (task, start, limit)
         try:
             while pending or flight:

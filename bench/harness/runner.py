@@ -246,7 +246,7 @@ class Runner:
         info = method.info()
         item = task.item
         t = time.perf_counter()
-        view = self.dataset.reference_view(item)
+        view = self._reference_view(task)
         view_s = time.perf_counter() - t
         ctx = MethodContext(seed=self.cfg.seed, gt_path=item.gt_path if "gt_mesh" in info.needs else None,
                             gt_frame=item.gt_frame, options={"item_id": item.id})
@@ -259,11 +259,20 @@ class Runner:
         out.save(work / "reconstruction.json")
         return out
 
+    def _reference_view(self, task: Task):
+        """The item's input view, made once per item in this process (a copy each call: a method may
+        change its arrays)."""
+        from svrbench.bench.harness.gtshare import reference_view
+
+        return reference_view(self.dataset, task.item, task.input_hash)
+
     def _evaluate(self, task: Task, pn: str, rec: ReconstructionInfo, meshes: dict) -> Record:
         """One protocol on the task's reconstruction ``rec``; ``meshes`` holds the loaded prediction and
         GT, shared by the task's protocols."""
         from svrbench.bench.core.meshio import load_mesh
         from svrbench.bench.eval.cell import ImageInputs, evaluate_cell, evaluate_trace
+        from svrbench.bench.eval.gtcache import gt_mesh
+        from svrbench.bench.harness.gtshare import gt_render_dir
 
         proto = self.protocols[pn]
         rec_s = rec.timings.get("total_s", 0.0)
@@ -275,10 +284,10 @@ class Runner:
             if not meshes:
                 t = time.perf_counter()
                 pred = load_mesh(rec.mesh_path, rec.frame)
-                meshes.update(pred=pred, gt=load_mesh(task.item.gt_path, task.item.gt_frame))
+                meshes.update(pred=pred, gt=gt_mesh(task.item.gt_path, task.item.gt_frame))  # once per item
                 load_s = time.perf_counter() - t  # counted in the first protocol's record only
-            images = ImageInputs(rec.mesh_path, rec.frame, task.item, lambda: self.dataset.reference_view(task.item),
-                                 self.out / "cache" / "gt_renders", self.cfg.seed)
+            images = ImageInputs(rec.mesh_path, rec.frame, task.item, lambda: self._reference_view(task),
+                                 gt_render_dir(self.out, task.input_hash), self.cfg.seed)
             res = evaluate_cell(meshes["pred"], meshes["gt"], proto, images, bool(task.item.textured), load_s)
             if rec.trace:
                 common["trace"] = tuple(evaluate_trace(rec.trace, rec.frame, meshes["gt"], proto))

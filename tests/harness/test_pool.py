@@ -122,3 +122,13 @@ def test_closing_the_run_early_kills_busy_workers():
     gen.close()  # the driver stops consuming (an exception, ^C): busy workers die
     assert wait_dead(first.value, 10.0)
     assert not alive(first.value)
+
+
+def _env(t):
+    return os.environ.get("SVRBENCH_POOL_PROBE")
+
+
+def test_tasks_see_the_drivers_current_svrbench_environment(monkeypatch):
+    assert [o.value for o in WorkerPool(1).run(_env, [0], lambda t: 60.0)] == [None]  # forkserver now running
+    monkeypatch.setenv("SVRBENCH_POOL_PROBE", "set after the forkserver started")
+    assert [o.value for o in WorkerPool(1).run(_env, [0], lambda t: 60.0)] == ["set after the forkserver started"]

@@ -1,0 +1,179 @@
+"""GT work done once per item and shared by every method and protocol that can use it.
+
+- :func:`gt_mesh`: the loaded GT mesh (canonical frame), kept in this process by path, size, mtime and
+  frame, so the methods of one item (tasks on one worker) parse it once.
+- :func:`gt_point_set`: the drop-in for :func:`svrbench.bench.eval.points.point_set` on the GT side. Keyed
+  by content (BLAKE2b of the normalised vertex and face arrays, the sampling settings, the seed, the
+  cameras, and the source of the code that makes points), so two protocols or methods with the same
+  normalisation, sample count and seed share one point set and nothing stale can be returned; kept in
+  memory (LRU, at most :data:`MEMORY_BYTES`) and on disk (``<cache root>/gt_points/<key>.npz``, written
+  atomically, read back bit-identically), so a later run, or another worker, samples nothing.
+
+KD-trees are not shared yet: ``metrics.chamfer.nn_distances`` and ``eval.align`` build their own from
+the (shared) points; building one is a few ms against the queries that dominate.
+
+``SVRBENCH_GT_CACHE=0`` turns all of it off (every call computes, nothing is read or written);
+``SVRBENCH_GT_CACHE=memory`` keeps the in-memory part only. :data:`STATS` counts hits and misses.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections import OrderedDict
+from dataclasses import asdict, is_dataclass
+from pathlib import Path
+
+import numpy as np
+
+ENV = "SVRBENCH_GT_CACHE"
+MEMORY_BYTES = 512 * 2**20  # in-memory point sets, per process
+MAX_MESHES = 8  # loaded GT meshes kept per process
+MAX_FILE_BYTES = 2 * 2**30  # a cache file larger than this is ignored (recomputed)
+
+STATS = {"mesh_hits": 0, "mesh_misses": 0, "points_memory": 0, "points_disk": 0, "points_computed": 0}
+
+_meshes: "OrderedDict[tuple, object]" = OrderedDict()
+_points: "OrderedDict[str, object]" = OrderedDict()
+_code: str | None = None
+
+
+def mode() -> str:
+    """``off``, ``memory`` or ``disk`` (the default), from ``$SVRBENCH_GT_CACHE``."""
+    v = os.environ.get(ENV, "").strip().lower()
+    return "off" if v in ("0", "off", "no", "false") else "memory" if v == "memory" else "disk"
+
+
+def clear() -> None:
+    """Forget everything kept in memory (the disk cache stays) and reset :data:`STATS`."""
+    _meshes.clear()
+    _points.clear()
+    for k in STATS:
+        STATS[k] = 0
+
+
+def gt_mesh(path, frame: str):
+    """``load_mesh(path, frame)``, once per process while the file is unchanged."""
+    from svrbench.bench.core.meshio import load_mesh
+
+    if mode() == "off":
+        return load_mesh(path, frame)
+    st = os.stat(path)
+    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns, st.st_ino, str(frame))
+    if key in _meshes:
+        STATS["mesh_hits"] += 1
+        _meshes.move_to_end(key)
+        return _meshes[key]
+    STATS["mesh_misses"] += 1
+    mesh = load_mesh(path, frame)
+    _meshes[key] = mesh
+    while len(_meshes) > MAX_MESHES:
+        _meshes.popitem(last=False)
+    return mesh
+
+
+def _code_digest() -> str:
+    """Hash of the source of the modules that make point sets: a code change invalidates the cache."""
+    global _code
+    if _code is None:
+        import svrbench.bench.eval.points as points
+        import svrbench.metrics.sampling as sampling
+
+        h = hashlib.blake2b(digest_size=16)
+        for m in (points, sampling):
+            h.update(Path(m.__file__).read_bytes())
+        _code = h.hexdigest()
+    return _code
+
+
+def _settings(x) -> str:
+    if is_dataclass(x) and not isinstance(x, type):
+        return repr(sorted(asdict(x).items()))
+    if isinstance(x, (list, tuple)):
+        return "[" + ",".join(_settings(v) for v in x) + "]"
+    to_dict = getattr(x, "to_dict", None)
+    return repr(sorted(to_dict().items())) if callable(to_dict) else repr(x)
+
+
+def points_key(vertices: np.ndarray, faces: np.ndarray, sampling, seed: int, cameras=None) -> str:
+    """The content key of a point set: arrays, settings, seed, cameras and the sampling code."""
+    h = hashlib.blake2b(digest_size=20)
+    for a in (np.ascontiguousarray(vertices, np.float64), np.ascontiguousarray(faces, np.int64)):
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    h.update(_settings(sampling).encode())
+    h.update(f"|seed={int(seed)}|".encode())
+    h.update(_settings(cameras).encode())
+    h.update(_code_digest().encode())
+    return h.hexdigest()
+
+
+def _disk_dir() -> Path:
+    from svrbench.bench.core.paths import cache_root
+
+    return cache_root() / "gt_points"
+
+
+def _read(path: Path):
+    from svrbench.bench.eval.points import PointSet
+
+    try:
+        if not path.is_file() or path.stat().st_size > MAX_FILE_BYTES:
+            return None
+        with np.load(path, allow_pickle=False) as z:
+            pts, nrm, mode_ = z["points"], z["normals"], str(z["mode"])
+    except (OSError, ValueError, KeyError):
+        return None  # unreadable or foreign: recomputed (and rewritten)
+    if pts.dtype != np.float64 or pts.ndim != 2 or pts.shape[1:] != (3,) or nrm.shape != pts.shape:
+        return None
+    return PointSet(pts, nrm, mode_)
+
+
+def _write(path: Path, ps) -> None:
+    import tempfile
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent)
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, points=ps.points, normals=ps.normals, mode=np.asarray(ps.mode))
+        os.replace(tmp, path)
+    except OSError:  # a read-only or full cache: the run goes on without it
+        try:
+            os.unlink(tmp)
+        except (OSError, UnboundLocalError):
+            pass
+
+
+def _remember(key: str, ps) -> None:
+    _points[key] = ps
+    _points.move_to_end(key)
+    while len(_points) > 1 and sum(p.points.nbytes * 2 for p in _points.values()) > MEMORY_BYTES:
+        _points.popitem(last=False)
+
+
+def gt_point_set(vertices: np.ndarray, faces: np.ndarray, sampling, seed: int, cameras=None):
+    """``point_set(vertices, faces, sampling, seed, cameras)`` of a GT, shared (see the module docstring);
+    bit-identical to computing it."""
+    from svrbench.bench.eval.points import point_set
+
+    m = mode()
+    if m == "off":
+        STATS["points_computed"] += 1
+        return point_set(vertices, faces, sampling, seed, cameras)
+    key = points_key(vertices, faces, sampling, seed, cameras)
+    if key in _points:
+        STATS["points_memory"] += 1
+        _points.move_to_end(key)
+        return _points[key]
+    ps = _read(_disk_dir() / f"{key}.npz") if m == "disk" else None
+    if ps is not None:
+        STATS["points_disk"] += 1
+    else:
+        STATS["points_computed"] += 1
+        ps = point_set(vertices, faces, sampling, seed, cameras)
+        if m == "disk":
+            _write(_disk_dir() / f"{key}.npz", ps)
+    _remember(key, ps)
+    return ps
+
