@@ -54,7 +54,8 @@ def _rel(path: Path, start: Path) -> str:
     return Path(os.path.relpath(path, start)).as_posix()
 
 
-def _mesh_trace(placed, name: str, colour: str, opacity: float) -> dict | None:
+def _mesh_trace(placed, name: str, colour: str, opacity: float, visible: bool | str = True) -> dict | None:
+    """A plotly mesh3d trace; ``visible="legendonly"``: listed, shown on a click (keeps the first view readable)."""
     from svrbench.bench.core.meshio import load_mesh
     from svrbench.reports.meshes import apply, decimate
 
@@ -66,7 +67,7 @@ def _mesh_trace(placed, name: str, colour: str, opacity: float) -> dict | None:
     v = np.round(v, 4)
     return {"type": "mesh3d", "name": name, "x": v[:, 0].tolist(), "y": (-v[:, 2]).tolist(), "z": v[:, 1].tolist(),
             "i": f[:, 0].tolist(), "j": f[:, 1].tolist(), "k": f[:, 2].tolist(), "color": colour,
-            "opacity": opacity, "flatshading": True, "showlegend": True, "hoverinfo": "name",
+            "opacity": opacity, "flatshading": True, "showlegend": True, "hoverinfo": "name", "visible": visible,
             "lighting": {"ambient": 0.45, "diffuse": 0.7, "specular": 0.1}}
 
 
@@ -96,6 +97,22 @@ def _convergence(run: Run, meshes, by, shown, protocols, counts, notes):
                 notes.append(f"estimator sweep on {item} / {m} failed: {e}")
     notes.append("estimator sweep left out: no item with both a GT mesh and an ok prediction")
     return None
+
+
+def _paper_tables(run: Run, notes: list[str]) -> list[dict]:
+    """Every published table (reports/published) beside this run's values, as display text."""
+    from svrbench.reports.paper_tables import build_paper_table, paper_grid
+    from svrbench.reports.published import PUBLISHED_DIR, load_published, published_names
+
+    out = []
+    for pid in published_names():
+        try:
+            title, header, rows, pnotes = paper_grid(build_paper_table(run, load_published(PUBLISHED_DIR / f"{pid}.toml")))
+        except (SvrbenchError, OSError, ValueError) as e:
+            notes.append(f"paper table {pid} left out: {e}")
+            continue
+        out.append({"id": pid, "title": title, "header": header, "rows": rows, "notes": pnotes})
+    return out
 
 
 def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True, viewer: bool = True,
@@ -159,7 +176,9 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
                     except (SvrbenchError, OSError, ValueError, RuntimeError) as e:
                         note = f"{note}; not rendered: {e}"
                 if viewer:
-                    tr = _mesh_trace(placed, name, colour, 0.35 if name == "ground truth" else 0.85)
+                    first = name == "ground truth" or not any(t.get("name") != "ground truth" for t in traces)
+                    tr = _mesh_trace(placed, name, colour, 0.35 if name == "ground truth" else 0.85,
+                                     True if first else "legendonly")
                     if tr is not None and "error" not in tr:
                         traces.append(tr)
                     elif tr is not None:
@@ -206,10 +225,11 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
             figs = write_figures(run, per, out, cv)
         except ImportError as e:
             notes.append(f"figures left out: {e}")
+    papers = _paper_tables(run, notes)
     prov = build_provenance(run)
     html = env.get_template("index.html.j2").render(
         **common, base="", tables=tables, methods=[{"name": m, "href": mhref(m)} for m in methods],
-        items=[{"name": i, "href": ihref(i)} for i in items], prov=prov, shown=shown, figures=figs,
+        items=[{"name": i, "href": ihref(i)} for i in items], prov=prov, shown=shown, figures=figs, papers=papers,
         corrupt=[{"path": str(c.path), "reason": c.reason} for c in run.corrupt], warnings=list(run.warnings),
         notes=notes + ([meshes.dataset_error] if meshes.dataset_error else []), n_records=len(run.records))
     (out / "index.html").write_text(html, encoding="utf-8")

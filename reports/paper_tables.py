@@ -165,6 +165,12 @@ def _title(p: PublishedTable) -> str:
     return f"{p.paper}, {p.table}: {p.caption} — published beside this run"
 
 
+def paper_grid(pt: PaperTable) -> tuple[str, list[str], list[list[str]], list[str]]:
+    """(title, header, rows, notes) as display text, for the HTML report."""
+    header, rows, notes = _cells(pt)
+    return _title(pt.published), header, rows, notes
+
+
 def paper_markdown(pt: PaperTable) -> str:
     header, rows, notes = _cells(pt)
     return grid_markdown(_title(pt.published), header, rows, notes)

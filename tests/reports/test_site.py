@@ -84,11 +84,15 @@ def test_report_pages_renders_viewer_and_escaping(real_run, tmp_path):
     index = (out / "index.html").read_text()
     assert "&lt;/table&gt;&lt;script&gt;window.__pwned=1&lt;/script&gt;" in index
     assert index.count("<table class=\"summary sortable\"") == 2  # one table per protocol
+    from svrbench.reports.published import published_names
+
+    assert all(f'id="paper-{p}"' in index for p in published_names())  # paper tables beside ours
     assert "config hash" in index and "git commit" in index and "plotly" not in index.split("<body>")[1].split("assets/")[0]
     item = out / "items" / page_name("brick")
     text = item.read_text()
     data = json.loads(re.search(r'<script type="application/json" id="mesh-data">(.*?)</script>', text, re.S).group(1))
     assert [d["name"] for d in data] == ["ground truth", EVIL_LABEL, "oracle"]
+    assert [d["visible"] for d in data] == [True, True, "legendonly"]  # GT and the first method; others on a click
     gt, oracle = np.c_[data[0]["x"], data[0]["y"], data[0]["z"]], np.c_[data[2]["x"], data[2]["y"], data[2]["z"]]
     assert np.allclose(gt.min(0), oracle.min(0), atol=1e-3) and np.allclose(gt.max(0), oracle.max(0), atol=1e-3)
     assert np.allclose(gt.max(0) - gt.min(0), [1.0, 0.3, 0.5], atol=1e-3)  # plotly (x, -z, y): the box's extents
