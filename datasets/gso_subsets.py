@@ -106,13 +106,11 @@ def load_subsets(path: str | Path = SUBSETS_FILE) -> dict[str, GSOSubset]:
 def select(subset: str, found: Mapping[str, object], root: Path) -> tuple[GSOSubset, list[str]]:
     """(subset, the ids to load, in the subset's order) from ``found`` (id -> anything, the object folders
     with a mesh); InputError naming ``root`` when ids are missing or the count is not the expected one."""
-    import difflib
+    from svrbench.bench.core.registry import suggest
 
     subsets = load_subsets()
     if subset not in subsets:
-        close = difflib.get_close_matches(subset, list(subsets), n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise InputError("dataset gso", f"unknown subset {subset!r}{hint} known: {', '.join(subsets)}")
+        raise InputError("dataset gso", f"unknown subset {subset!r}{suggest(subset, subsets)}")
     s = subsets[subset]
     if s.all:
         if len(found) != s.expected:

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import difflib
 import inspect
 from typing import Protocol, runtime_checkable
 
 from svrbench.bench.core.errors import InputError
-from svrbench.bench.core.registry import Registry
+from svrbench.bench.core.registry import Registry, suggest
 from svrbench.datasets.base import Item, View
 
 
@@ -49,9 +48,7 @@ def load_dataset(name: str, **options) -> Dataset:
     for k in options:
         if k not in params or k == "self":
             known = [p for p in params if p != "self"]
-            close = difflib.get_close_matches(k, known, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise InputError(f"dataset {name}", f"unknown option {k!r}{hint} options: {', '.join(known)}")
+            raise InputError(f"dataset {name}", f"unknown option {k!r}{suggest(k, known, 'options')}")
     missing = [p.name for p in params.values() if p.name != "self" and p.default is inspect.Parameter.empty
                and p.name not in options]
     if missing:

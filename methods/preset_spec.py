@@ -304,12 +304,9 @@ def load_preset(name: str | Path, directory: Path | None = None) -> Preset:
     if p.suffix != ".toml":
         p = Path(directory or PRESET_DIR) / f"{name}.toml"
         if not p.is_file():
-            import difflib
+            from svrbench.bench.core.registry import suggest
 
-            ids = preset_ids(directory)
-            close = difflib.get_close_matches(str(name), ids, n=2)
-            hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
-            raise InputError("preset", f"unknown method preset {name!r}{hint} (known: {', '.join(ids)})")
+            raise InputError("preset", f"unknown method preset {name!r}{suggest(name, preset_ids(directory))}")
     check_input_file(p, 16 << 20, "preset")
     try:
         data = tomllib.loads(p.read_text())

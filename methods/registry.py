@@ -10,7 +10,8 @@ Three sources, in the manner of NerfBaselines and lm-evaluation-harness:
 - ``config``: external commands declared in a run config (``[[methods]] id=..., command=[...]``),
   added with :func:`register_external`.
 
-An id registered twice raises :class:`InputError`; an unknown id raises :class:`InputError` with a
+The ids live in one :class:`svrbench.bench.core.registry.Registry` (the project's one look-up rule):
+an id registered twice raises :class:`InputError`; an unknown id raises :class:`InputError` with a
 did-you-mean suggestion. A target ``"module:attr"`` names a class or factory called with the
 method's options as keyword arguments; it must return an object with ``info()`` and
 ``reconstruct(view, workdir, context)``.
@@ -18,14 +19,13 @@ method's options as keyword arguments; it must return an object with ``info()`` 
 
 from __future__ import annotations
 
-import difflib
-import importlib
 import inspect
 import re
 from dataclasses import dataclass, field
 from typing import Mapping
 
 from svrbench.bench.core.errors import InputError
+from svrbench.bench.core.registry import Registry as CoreRegistry, import_target
 
 
 ENTRY_POINT_GROUP = "svrbench.methods"
@@ -96,31 +96,37 @@ class MethodEntry:
     spec: Mapping[str, object] = field(default_factory=dict)
 
 
+def _describe(e: MethodEntry) -> str:
+    return f"{e.source} ({e.target})"
+
+
 class Registry:
-    """A set of :class:`MethodEntry` keyed by id. Entry points are read once, on first use."""
+    """The methods' :class:`~svrbench.bench.core.registry.Registry` of :class:`MethodEntry` keyed by id,
+    with id/target checks, config externals and building. Entry points are read once, on first use."""
 
     def __init__(self, builtins: Mapping[str, tuple[str, str]] | None = None, entry_points: bool = True):
-        self._entries: dict[str, MethodEntry] = {}
-        self._want_eps = entry_points
-        self._eps_loaded = False
+        self._reg: CoreRegistry[MethodEntry] = CoreRegistry("method", describe=_describe)
         for mid, (target, desc) in (({**BUILTINS, **preset_builtins()}) if builtins is None else builtins).items():
             self.register(mid, target, "builtin", desc)
+        if entry_points:
+            self._reg.add_entry_points(ENTRY_POINT_GROUP, self._from_entry_point)
 
     # --- registration ------------------------------------------------------------------------
-    def register(self, id: str, target: str, source: str = "builtin", description: str = "",
-                 spec: Mapping[str, object] | None = None) -> MethodEntry:
+    @staticmethod
+    def _entry(id: str, target: str, source: str, description: str = "",
+               spec: Mapping[str, object] | None = None) -> MethodEntry:
         if not isinstance(id, str) or not _ID_RE.match(id):
             raise InputError("method registry", f"bad method id {id!r}: use letters, digits, '_', '-', '.'")
         if source not in SOURCES:
             raise InputError("method registry", f"unknown source {source!r}; one of {', '.join(SOURCES)}")
         if source != "config" and (not isinstance(target, str) or ":" not in target):
             raise InputError(f"method {id!r}", f"target {target!r} must be 'module:attr'")
-        if id in self._entries:
-            old = self._entries[id]
-            raise InputError("method registry", f"method id {id!r} from {source} ({target}) collides with the "
-                             f"{old.source} method {id!r} ({old.target}); choose another id")
-        entry = MethodEntry(id, target, source, description, dict(spec or {}))
-        self._entries[id] = entry
+        return MethodEntry(id, target, source, description, dict(spec or {}))
+
+    def register(self, id: str, target: str, source: str = "builtin", description: str = "",
+                 spec: Mapping[str, object] | None = None) -> MethodEntry:
+        entry = self._entry(id, target, source, description, spec)
+        self._reg.register(id, entry)
         return entry
 
     def register_external(self, id: str, spec: Mapping[str, object]) -> MethodEntry:
@@ -131,29 +137,18 @@ class Registry:
         argv0 = str(spec["command"][0])
         return self.register(id, f"external:{argv0}", "config", str(spec.get("description", "")), spec)
 
-    def _load_entry_points(self) -> None:
-        if self._eps_loaded or not self._want_eps:
-            return
-        self._eps_loaded = True
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            dist = getattr(ep, "dist", None)
-            desc = f"from package {dist.name}" if dist is not None and getattr(dist, "name", None) else ""
-            self.register(ep.name, ep.value, "entry-point", desc)
+    def _from_entry_point(self, ep) -> MethodEntry:
+        dist = getattr(ep, "dist", None)
+        desc = f"from package {dist.name}" if dist is not None and getattr(dist, "name", None) else ""
+        return self._entry(ep.name, ep.value, "entry-point", desc)
 
     # --- look-up -------------------------------------------------------------------------------
     def entries(self) -> list[MethodEntry]:
-        self._load_entry_points()
-        return sorted(self._entries.values(), key=lambda e: (SOURCES.index(e.source), e.id))
+        return sorted(self._reg.values(), key=lambda e: (SOURCES.index(e.source), e.id))
 
     def entry(self, id: str) -> MethodEntry:
-        self._load_entry_points()
-        if id not in self._entries:
-            close = difflib.get_close_matches(str(id), list(self._entries), n=3, cutoff=0.5)
-            hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
-            raise InputError("method", f"unknown method {id!r}{hint} (known: {', '.join(sorted(self._entries))})")
-        return self._entries[id]
+        """The entry of ``id``; InputError with a did-you-mean when unknown."""
+        return self._reg.get(id)
 
     def get(self, id: str, **options):
         """Build the method ``id`` with ``options`` (keyword arguments of its factory)."""
@@ -162,7 +157,7 @@ class Registry:
             from svrbench.methods.external import ExternalMethod
 
             return ExternalMethod(**{**e.spec, **options, "id": e.id})
-        factory = _import_target(e)
+        factory = import_target(e.target, f"method {e.id!r} ({e.source})")
         try:
             inspect.signature(factory).bind(**options)
         except TypeError as err:  # unknown / missing option (a factory's own TypeErrors propagate)
@@ -173,20 +168,6 @@ class Registry:
         if not (callable(getattr(method, "info", None)) and callable(getattr(method, "reconstruct", None))):
             raise InputError(f"method {id!r}", f"{e.target} did not return a method (needs info() and reconstruct())")
         return method
-
-
-def _import_target(e: MethodEntry):
-    mod_name, _, attr = e.target.partition(":")
-    try:
-        obj = importlib.import_module(mod_name)
-    except ImportError as err:
-        raise InputError(f"method {e.id!r}", f"cannot import {mod_name!r} ({e.source}): {err}") from None
-    for part in attr.split("."):
-        try:
-            obj = getattr(obj, part)
-        except AttributeError:
-            raise InputError(f"method {e.id!r}", f"{mod_name!r} has no attribute {attr!r}") from None
-    return obj
 
 
 _DEFAULT: Registry | None = None

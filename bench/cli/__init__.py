@@ -10,8 +10,10 @@ import argparse
 import importlib
 import sys
 
-# name -> (module, one-line help). Listing these imports nothing.
-COMMANDS: dict[str, tuple[str, str]] = {
+from svrbench.bench.core.registry import Registry
+
+# name -> (module, one-line help), in the one registry type (a typo gets a did-you-mean). Listing imports nothing.
+COMMANDS: Registry[tuple[str, str]] = Registry("command", {
     "evaluate": ("svrbench.bench.cli.evaluate", "score a predicted mesh against a GT mesh under a protocol"),
     "protocols": ("svrbench.bench.cli.protocols", "list the protocol presets"),
     "methods": ("svrbench.bench.cli.methods", "list the registered methods"),
@@ -24,13 +26,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("svrbench.bench.cli.render", "render a mesh with a camera rig (mitsuba)"),
     "compare-images": ("svrbench.bench.cli.compare_images", "image metrics between two images"),
     "import": ("svrbench.bench.cli.import_outputs", "register a preset method's outputs made elsewhere for evaluation"),
-}
+})
 
 
 def _parser(argv: list[str]) -> tuple[argparse.ArgumentParser, object | None]:
     p = argparse.ArgumentParser(prog="svrbench", description="single-view image-to-3D benchmarking harness")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     wanted = next((a for a in argv if not a.startswith("-")), None)
+    if wanted is not None:
+        COMMANDS.get(wanted, "svrbench")  # unknown -> InputError with a did-you-mean
     module = None
     for name, (mod, help_) in COMMANDS.items():
         sp = sub.add_parser(name, help=help_, description=help_)
@@ -44,7 +48,11 @@ def main(argv: list[str] | None = None) -> int:
     from svrbench.bench.core.errors import InputError
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser, module = _parser(argv)
+    try:
+        parser, module = _parser(argv)
+    except InputError as e:  # an unknown command
+        print(e, file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     if module is None:
         parser.print_help()

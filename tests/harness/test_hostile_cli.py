@@ -139,3 +139,10 @@ def test_guard_silences_numpy_warnings_and_names_the_file(capfd):
     with pytest.raises(InputError, match=r"/no/such/dir/x.png: No such file"):
         with one_line_errors():
             open("/no/such/dir/x.png")
+
+
+@pytest.mark.parametrize("argv, expect", [(["evalute", "a.ply"], "did you mean 'evaluate'?"),
+                                          (["zzzz"], "known: app, check-method")])
+def test_unknown_command_is_one_line_with_a_suggestion(capsys, argv, expect):
+    line = one_error(capsys, *argv)
+    assert line.startswith(f"svrbench: unknown command {argv[0]!r}") and expect in line
