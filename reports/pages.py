@@ -152,7 +152,7 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
             input_png = _rel(write_view_png(view.rgb, out / "thumbs" / "input" / page_name(item).replace(".html", ".png"),
                                             size), page_dir)
         gt, gt_why = meshes.gt(item)
-        row_specs = [("ground truth", gt, gt_why, "#777777")]
+        row_specs = [("ground truth", gt, gt_why, "#777777")]  # its note: the reason when absent
         for m in methods:
             rec = by.get((m, item, shown)) if shown else None
             placed, why = meshes.prediction(m, item, _record(rec), protocols.get(shown) if shown else None)
@@ -168,7 +168,7 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
         for name, placed, why, colour in row_specs:
             cells, note = [], why
             if placed is not None:
-                note = placed.note
+                note = "" if name == "ground truth" else placed.note
                 if renders and vspecs:
                     try:
                         cells = [_rel(p, page_dir) for p in thumbs.render(placed.path, placed.frame, placed.transform,
