@@ -285,3 +285,19 @@ def test_csv_cells_cannot_run_as_formulas_and_duplicate_cells_are_reported(tmp_p
     assert len(r.records) == len(ITEMS) and any("duplicate of" in c.reason for c in r.corrupt)
     rows = list(csv.reader(io.StringIO(to_csv(build_table(r)))))
     assert rows[1][0] == "'=HYPERLINK(1)" and float(rows[1][5]) == -0.5
+
+
+def test_budget_sweep_joins_labels_of_one_method_id(tmp_path):
+    from svrbench.reports.workprecision import work_precision
+
+    run = tmp_path / "run"
+    for label, res, t, cd in (("hull-32", 32, 0.5, 0.09), ("hull-96", 96, 4.0, 0.05), ("hull-64", 64, 1.5, 0.07),
+                              ("ellipsoid", 0, 0.1, 0.12)):
+        mid = "ellipsoid" if label == "ellipsoid" else "hull1v"
+        for item in ("a", "b"):
+            Record(key="k", status="ok", item={"id": item}, protocol={"name": "onet", "version": 1},
+                   method={"id": mid, "label": label, "spec": {"id": mid, "options": {"resolution": res}}},
+                   metrics={"chamfer_l1": cd}, timings={"reconstruct_s": t}).save(run)
+    wp = work_precision(load_run(run), "onet", "chamfer_l1", "CD-L1", False)
+    assert wp.sweeps == (("hull1v", ("hull-32", "hull-64", "hull-96")),)  # in time order, one curve
+    assert wp.pareto == ("ellipsoid", "hull-32", "hull-64", "hull-96") and not wp.notes
