@@ -1,12 +1,15 @@
-"""The method plug-in interface: what a method declares and what it returns."""
+"""The method plug-in interface: what a method declares (before it is built: :class:`MethodSpec`;
+once built: :class:`MethodInfo`) and what it returns."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import re
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping, Protocol, runtime_checkable
 
 from svrbench.bench.core.camera import Camera
+from svrbench.bench.core.errors import InputError
 from svrbench.datasets.base import View
 
 
@@ -25,6 +28,61 @@ class MethodInfo:
     output_frame: str = "y-up"
     resources: Mapping[str, float] = field(default_factory=dict)
     description: str = ""
+
+
+NEEDS = ("mask", "camera", "gt_mesh")
+#: ``baseline`` (a simple reference point), ``validation`` (uses the GT to check the harness),
+#: ``published`` (a paper's method, or its official code), ``ours`` (a model of this project, not a
+#: paper's), ``adapter`` (runs outputs, models or commands made elsewhere)
+KINDS = ("baseline", "validation", "published", "ours", "adapter")
+ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")  # a method id
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A built-in method declared as data beside its code (``<module>_spec.py`` / ``<package>/spec.py``,
+    after NerfBaselines' method specs): what ``svrbench methods`` lists without importing the method,
+    and what its ``info()`` starts from.
+
+    ``target``: the ``"module:attr"`` factory, imported only when the method is built. ``kind``: one
+    of :data:`KINDS`. ``stand_in``: parts of a published method are replaced (oracle or degraded
+    inputs); its id and description say so. ``options``: option name -> one line (defaults live in
+    the factory's signature). ``version`` / ``needs`` / ``output_frame`` / ``resources`` (``gpu``,
+    ``ram_gb``, ``cpu``): as in :class:`MethodInfo`, the values with default options."""
+
+    id: str
+    target: str
+    description: str
+    kind: str
+    stand_in: bool = False
+    version: str = "1"
+    needs: tuple[str, ...] = ()
+    output_frame: str = "y-up"
+    resources: Mapping[str, float] = field(default_factory=dict)
+    options: Mapping[str, str] = field(default_factory=dict)
+
+    def __post_init__(self):
+        where = f"method spec {self.id!r}"
+        if not isinstance(self.id, str) or not ID_RE.match(self.id):
+            raise InputError(where, "bad method id: use letters, digits, '_', '-', '.'")
+        if ":" not in self.target:
+            raise InputError(where, f"target {self.target!r} must be 'module:attr'")
+        if self.kind not in KINDS:
+            raise InputError(where, f"kind {self.kind!r} is not one of {', '.join(KINDS)}")
+        bad = sorted(set(self.needs) - set(NEEDS))
+        if bad:
+            raise InputError(where, f"needs {bad} not in {', '.join(NEEDS)}")
+
+    def info(self, **changes) -> MethodInfo:
+        """The :class:`MethodInfo` this spec declares, with ``changes`` (fields a method's options set)."""
+        return replace(MethodInfo(id=self.id, version=self.version, needs=tuple(self.needs),
+                                  output_frame=self.output_frame, resources=dict(self.resources),
+                                  description=self.description), **changes)
+
+    def to_json(self) -> dict:
+        return {"id": self.id, "target": self.target, "description": self.description, "kind": self.kind,
+                "stand_in": self.stand_in, "version": self.version, "needs": list(self.needs),
+                "output_frame": self.output_frame, "resources": dict(self.resources), "options": dict(self.options)}
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from svrbench.bench.core.timing import Stopwatch
 from svrbench.methods._output import write_mesh_glb
 from svrbench.methods._silhouette import check_view, fit_ellipsoid
 from svrbench.methods.base import MethodContext, MethodInfo, Reconstruction
+from svrbench.methods.ellipsoid_spec import SPEC
 
 
 class EllipsoidMethod:
@@ -31,9 +32,7 @@ class EllipsoidMethod:
         self.subdivisions = int(subdivisions)
 
     def info(self) -> MethodInfo:
-        return MethodInfo(id="ellipsoid", version="1", needs=("mask", "camera"), output_frame="y-up",
-                          resources={"gpu": 0, "ram_gb": 0.1},
-                          description="ellipsoid fitted to the reference silhouette and camera")
+        return SPEC.info()
 
     def reconstruct(self, view, workdir: Path, context: MethodContext | None = None) -> Reconstruction:
         import trimesh

@@ -28,6 +28,7 @@ import numpy as np
 from svrbench.bench.core.timing import Stopwatch
 from svrbench.methods._output import occupancy_mesh, write_mesh_glb
 from svrbench.methods.base import MethodContext, MethodInfo, Reconstruction
+from svrbench.methods.hull1v_spec import SPEC
 from svrbench.methods._silhouette import check_view, fit_ellipsoid
 
 PROFILES = ("round", "slab")
@@ -106,9 +107,7 @@ class Hull1VMethod:
         self.profile, self.resolution, self.smooth = profile, int(resolution), float(smooth)
 
     def info(self) -> MethodInfo:
-        return MethodInfo(id="hull1v", version="1", needs=("mask", "camera"), output_frame="y-up",
-                          resources={"gpu": 0, "ram_gb": 0.5},
-                          description="single-view silhouette hull with an inflation depth prior")
+        return SPEC.info()
 
     def reconstruct(self, view, workdir: Path, context: MethodContext | None = None) -> Reconstruction:
         sw = Stopwatch()

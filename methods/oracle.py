@@ -26,6 +26,7 @@ from svrbench.bench.core.similarity import Similarity
 from svrbench.bench.core.timing import Stopwatch
 from svrbench.methods._output import write_mesh_glb
 from svrbench.methods.base import MethodContext, MethodInfo, Reconstruction
+from svrbench.methods.oracle_spec import SPEC
 from svrbench.bench.core.errors import MethodFailed
 
 
@@ -85,8 +86,7 @@ class OracleMethod:
         self.mirror, self.seed = bool(mirror), seed
 
     def info(self) -> MethodInfo:
-        return MethodInfo(id="oracle", version="1", needs=("gt_mesh",), output_frame="y-up",
-                          resources={"gpu": 0, "ram_gb": 1}, description="the GT mesh under declared perturbations")
+        return SPEC.info()
 
     @property
     def similarity(self) -> Similarity:

@@ -19,6 +19,7 @@ from pathlib import Path
 from svrbench.bench.core.errors import InputError
 
 from svrbench.methods.base import MethodContext, MethodInfo, Reconstruction
+from svrbench.methods.precomputed_spec import SPEC
 from svrbench.bench.core.errors import MethodFailed
 
 SUFFIXES = (".glb", ".obj", ".ply")
@@ -46,8 +47,7 @@ class PrecomputedMethod:
         self.frame, self.version, self.pattern = str(frame), str(version), pattern
 
     def info(self) -> MethodInfo:
-        return MethodInfo(id="precomputed", version=self.version, needs=(), output_frame=self.frame,
-                          resources={"gpu": 0}, description=f"meshes read from {self.root}")
+        return SPEC.info(version=self.version, output_frame=self.frame, description=f"meshes read from {self.root}")
 
     def find(self, item_id: str) -> Path:
         candidates = ([self.root / self.pattern.replace("{id}", item_id)] if self.pattern

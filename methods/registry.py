@@ -2,8 +2,10 @@
 
 Three sources, in the manner of NerfBaselines and lm-evaluation-harness:
 
-- ``builtin``: the methods shipped here, registered as ``"module:attr"`` strings (listing them
-  imports nothing beyond this module);
+- ``builtin``: the methods shipped here, each declared as data (:class:`~svrbench.methods.base.MethodSpec`:
+  id, ``"module:attr"`` target, description, kind / stand-in flag, needs, frame, resources, options) in
+  a spec module beside its code (:data:`SPEC_MODULES`), plus the method presets; listing them
+  imports no method, and nothing heavy;
 - ``entry-point``: third-party packages declaring ``[project.entry-points."svrbench.methods"]
   my-method = "my_pkg.svr:MyMethod"`` (read with :func:`importlib.metadata.entry_points`; the
   target is imported only by :func:`get_method`);
@@ -19,69 +21,76 @@ method's options as keyword arguments; it must return an object with ``info()`` 
 
 from __future__ import annotations
 
+import importlib
 import inspect
-import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping
 
 from svrbench.bench.core.errors import InputError
 from svrbench.bench.core.registry import Registry as CoreRegistry, import_target
+from svrbench.methods.base import ID_RE, MethodSpec
 
 
 ENTRY_POINT_GROUP = "svrbench.methods"
 SOURCES = ("builtin", "entry-point", "config")
-_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
 
-# id -> (target, one-line description). Nothing here is imported until get_method().
-BUILTINS: dict[str, tuple[str, str]] = {
-    "oracle": ("svrbench.methods.oracle:OracleMethod",
-               "the GT mesh, optionally transformed / noised / decimated (validates alignment and metrics)"),
-    "ellipsoid": ("svrbench.methods.ellipsoid:EllipsoidMethod",
-                  "ellipsoid fitted to the reference silhouette and camera (MeTTA's no-initial-mesh ablation)"),
-    "hull1v": ("svrbench.methods.hull1v:Hull1VMethod",
-               "single-view silhouette cone carved by an inflation depth prior (lower-bound baseline)"),
-    "one2345-oracle": ("svrbench.methods.one2345.method:One2345OracleMethod",
-                       "One-2-3-45's poses and elevation estimator on GT views, visual-hull reconstruction (stand-in)"),
-    "occnet-procedural-ours": ("svrbench.methods.learned.onnx_method:ProceduralOccNet",
-                               "ours, not a paper's model: CNN -> 32^3 occupancy trained on procedural shapes (ONNX)"),
-    "onnx": ("svrbench.methods.learned.onnx_method:OnnxMethod",
-             "any ONNX image-to-3D model declared by a TOML spec (crop, normalisation, grid/points output)"),
-    "precomputed": ("svrbench.methods.precomputed:PrecomputedMethod",
-                    "reads <root>/<item_id>.{glb,obj,ply} made elsewhere"),
-    "external": ("svrbench.methods.external:ExternalMethod",
-                 "runs a command template (argv list) that writes a mesh"),
-    "metta": ("svrbench.methods.metta.method:metta",
-              "MeTTA test-time adaptation with the Zero123-XL SDS prior (checkpoint from a user path)"),
-    "metta-views-oracle": ("svrbench.methods.metta.method:metta_views_oracle",
-                           "MeTTA with GT renders at the novel poses as the prior (oracle stand-in)"),
-    "metta-views-degraded": ("svrbench.methods.metta.method:metta_views_degraded",
-                             "MeTTA with degraded GT renders as the prior (stand-in for a diffusion model)"),
-    "metta-noprior": ("svrbench.methods.metta.method:metta_noprior",
-                      "MeTTA with reference-view losses and regularisers only (no prior)"),
-    "metta-official": ("svrbench.methods.metta.official:MettaOfficialMethod",
-                       "the official MeTTA main.py as an external command (checkpoints checked first)"),
-    "imported": ("svrbench.methods.imported:ImportedMethod",
-                 "outputs of a preset's method made elsewhere (svrbench import), with the preset's frame"),
-}
+#: the modules declaring the built-ins as data (each a ``SPECS`` tuple of MethodSpec, beside its method's
+#: code; they import only :mod:`svrbench.methods.base`). The methods themselves load in get_method().
+SPEC_MODULES = ("svrbench.methods.oracle_spec", "svrbench.methods.ellipsoid_spec", "svrbench.methods.hull1v_spec",
+                "svrbench.methods.one2345.spec", "svrbench.methods.learned.spec", "svrbench.methods.precomputed_spec",
+                "svrbench.methods.external_spec", "svrbench.methods.metta.spec", "svrbench.methods.imported_spec")
 
 
-def preset_builtins() -> dict[str, tuple[str, str]]:
-    """The method presets (``methods/presets/*.toml``) as builtin entries ``id -> (target, description)``;
-    a preset whose id is already a builtin (its ``adapter``) is not added twice. TOML is read, nothing
-    imported; an invalid preset is listed with its error (building it raises that error)."""
+def builtin_specs() -> dict[str, MethodSpec]:
+    """id -> the built-in's :class:`MethodSpec`, in :data:`SPEC_MODULES` order."""
+    out: dict[str, MethodSpec] = {}
+    for name in SPEC_MODULES:
+        for spec in importlib.import_module(name).SPECS:
+            if spec.id in out:
+                raise InputError(name, f"method id {spec.id!r} is declared twice")
+            out[spec.id] = spec
+    return out
+
+
+SPECS: dict[str, MethodSpec] = builtin_specs()
+#: id -> (target, one-line description): the built-ins' specs in the shape earlier releases exposed.
+BUILTINS: dict[str, tuple[str, str]] = {i: (s.target, s.description) for i, s in SPECS.items()}
+
+
+def preset_specs() -> dict[str, MethodSpec]:
+    """The method presets (``methods/presets/*.toml``) as built-in specs; a preset whose id is already a
+    built-in (its ``adapter``) is not added twice. TOML is read, nothing imported; an invalid preset is
+    listed with its error (building it raises that error)."""
     from svrbench.methods.preset_spec import load_preset, preset_ids
 
     out = {}
     for pid in preset_ids():
-        if pid in BUILTINS:
+        if pid in SPECS:
             continue
+        target = f"svrbench.methods.preset_method:PRESETS.{pid}"
         try:
             p = load_preset(pid)
-            desc = f"preset: {p.name} (official code{'' if p.runnable else '; import only'})"
         except InputError as e:
-            desc = f"INVALID preset: {e}"
-        out[pid] = (f"svrbench.methods.preset_method:PRESETS.{pid}", desc)
+            out[pid] = MethodSpec(pid, target, f"INVALID preset: {e}", "published")
+            continue
+        out[pid] = MethodSpec(
+            pid, target, f"preset: {p.name} (official code{'' if p.runnable else '; import only'})", "published",
+            version=f"{p.id}@{p.commit[:12]}", needs=("mask", "camera"), output_frame=p.frame().spec(),
+            resources=dict(p.resources), options=dict(PRESET_OPTIONS))
     return out
+
+
+#: the options of every preset method (:class:`svrbench.methods.preset_method.PresetMethod`)
+PRESET_OPTIONS = {"repo": "checkout of the official repository (else the user config)",
+                  "python": "its environment's interpreter", "ckpt_dir": "where its checkpoints lie",
+                  "points": "point outputs scored as points | mesh", "min_opacity": "3DGS opacity filter",
+                  "timeout_s": "seconds before the command is killed", "extra_args": "list of extra arguments",
+                  "adapter_options": "options of the built-in adapter a preset runs through"}
+
+
+def preset_builtins() -> dict[str, tuple[str, str]]:
+    """:func:`preset_specs` as ``id -> (target, description)``."""
+    return {i: (s.target, s.description) for i, s in preset_specs().items()}
 
 
 @dataclass(frozen=True)
@@ -94,6 +103,7 @@ class MethodEntry:
     source: str
     description: str = ""
     spec: Mapping[str, object] = field(default_factory=dict)
+    method_spec: MethodSpec | None = None  # a built-in's declared data (None for entry points and configs)
 
 
 def _describe(e: MethodEntry) -> str:
@@ -104,10 +114,14 @@ class Registry:
     """The methods' :class:`~svrbench.bench.core.registry.Registry` of :class:`MethodEntry` keyed by id,
     with id/target checks, config externals and building. Entry points are read once, on first use."""
 
-    def __init__(self, builtins: Mapping[str, tuple[str, str]] | None = None, entry_points: bool = True):
+    def __init__(self, builtins: Mapping[str, MethodSpec | tuple[str, str]] | None = None, entry_points: bool = True):
+        """``builtins``: id -> MethodSpec (or ``(target, description)``); default: the specs and presets."""
         self._reg: CoreRegistry[MethodEntry] = CoreRegistry("method", describe=_describe)
-        for mid, (target, desc) in (({**BUILTINS, **preset_builtins()}) if builtins is None else builtins).items():
-            self.register(mid, target, "builtin", desc)
+        for mid, b in (({**SPECS, **preset_specs()}) if builtins is None else builtins).items():
+            if isinstance(b, MethodSpec):
+                self._reg.register(mid, replace(self._entry(mid, b.target, "builtin", b.description), method_spec=b))
+            else:
+                self.register(mid, b[0], "builtin", b[1])
         if entry_points:
             self._reg.add_entry_points(ENTRY_POINT_GROUP, self._from_entry_point)
 
@@ -115,7 +129,7 @@ class Registry:
     @staticmethod
     def _entry(id: str, target: str, source: str, description: str = "",
                spec: Mapping[str, object] | None = None) -> MethodEntry:
-        if not isinstance(id, str) or not _ID_RE.match(id):
+        if not isinstance(id, str) or not ID_RE.match(id):
             raise InputError("method registry", f"bad method id {id!r}: use letters, digits, '_', '-', '.'")
         if source not in SOURCES:
             raise InputError("method registry", f"unknown source {source!r}; one of {', '.join(SOURCES)}")

@@ -1,4 +1,6 @@
-"""``svrbench methods``: list the registered methods (id, source, description); ``--json``.
+"""``svrbench methods``: list the registered methods (id, source, description); ``--json`` adds what a
+built-in declares as data (kind, stand-in flag, needs, frame, version, resources, options). Listing
+reads specs and TOML only: no method module, nothing heavy, is imported.
 
 Also the small CLI helpers the method subcommands share: ``--option KEY=VALUE`` parsing and
 ``--config RUN.toml`` (registers the run config's ``[[methods]]`` entries that have a ``command``).
@@ -101,8 +103,8 @@ def run(args) -> int:
         return _run_presets(args)
     entries = list_methods()
     if args.json:
-        print(json.dumps([{"id": e.id, "source": e.source, "target": e.target, "description": e.description}
-                          for e in entries], indent=2))
+        print(json.dumps([{**(e.method_spec.to_json() if e.method_spec else {}), "id": e.id, "source": e.source,
+                           "target": e.target, "description": e.description} for e in entries], indent=2))
         return 0
     w_id = max([len(e.id) for e in entries] + [2])
     w_src = max([len(e.source) for e in entries] + [6])

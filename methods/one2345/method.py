@@ -29,6 +29,7 @@ from svrbench.bench.core.errors import EstimationFailed, InputError
 from svrbench.bench.core.timing import Stopwatch
 from svrbench.methods._output import write_mesh_glb
 from svrbench.methods.base import MethodContext, MethodInfo, Reconstruction
+from svrbench.methods.one2345.spec import SPEC
 from svrbench.bench.core.errors import MethodFailed
 from svrbench.methods.one2345.elevation import NEARBY_DELTAS, estimate_elevation
 from svrbench.methods.one2345.hull import visual_hull
@@ -58,9 +59,7 @@ class One2345OracleMethod:
         self.matcher, self.elevation, self.resolution, self.norm = matcher, elevation, int(resolution), norm
 
     def info(self) -> MethodInfo:
-        return MethodInfo(id="one2345-oracle", version="1", needs=("camera", "gt_mesh"), output_frame="y-up",
-                          resources={"gpu": 0, "ram_gb": 1},
-                          description="One-2-3-45 poses + elevation estimate on GT views, visual-hull reconstruction")
+        return SPEC.info()
 
     def reconstruct(self, view, workdir: Path, context: MethodContext | None = None) -> Reconstruction:
         from svrbench.bench.core.camera import Camera

@@ -1,0 +1,20 @@
+"""``onnx`` and ``occnet-procedural-ours`` declared as data (read by the registry without importing
+onnxruntime or :mod:`.onnx_method`)."""
+
+from svrbench.methods.base import MethodSpec
+
+_COMMON = dict(needs=("mask", "camera"), resources={"gpu": 0, "ram_gb": 0.5})
+
+SPECS = (
+    MethodSpec(id="occnet-procedural-ours", target="svrbench.methods.learned.onnx_method:ProceduralOccNet",
+               kind="ours", description="ours, not a paper's model: CNN -> 32^3 occupancy trained on procedural "
+                                        "shapes (ONNX)",
+               options={"spec": "another ONNX spec TOML (default: the shipped weights/)",
+                        "fill": "force the fill rule at this fill"}, **_COMMON),
+    MethodSpec(id="onnx", target="svrbench.methods.learned.onnx_method:OnnxMethod", kind="adapter",
+               description="any ONNX image-to-3D model declared by a TOML spec (crop, normalisation, grid/points "
+                           "output)",
+               options={"spec": "the ONNX spec: a TOML path or a table (required)",
+                        "base_dir": "folder relative paths of a table spec start from",
+                        "fill": "force the fill rule at this fill"}, **_COMMON),
+)
