@@ -97,6 +97,8 @@ def test_engine_job_with_metrics(engine):
 
 def _req(port, method, path, body=None, headers=None):
     c = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+    if method == "POST" and not path.startswith("/api/upload"):
+        headers = {"Content-Type": "application/json", **(headers or {})}
     c.request(method, path, body=body, headers=headers or {})
     r = c.getresponse()
     return r.status, r.read(), dict(r.getheaders())
@@ -138,7 +140,10 @@ def test_server_limits_and_upload_run(engine):
         code, body, hdr = _req(port, "POST", "/api/segment", json.dumps(seg))
         assert code == 200 and hdr["Content-Type"] == "image/png"
         assert _req(port, "POST", "/api/segment", json.dumps({**seg, "id": "../../etc/passwd"}))[0] == 400
-        code, body, _ = _req(port, "POST", "/api/run", json.dumps({**seg, "method": "hull1v"}))
+        run_req = json.dumps({**seg, "method": "hull1v"})
+        assert _req(port, "POST", "/api/run", run_req, {"Origin": "http://evil.example"})[0] == 403
+        assert _req(port, "POST", "/api/run", run_req, {"Content-Type": "text/plain"})[0] == 415
+        code, body, _ = _req(port, "POST", "/api/run", run_req, {"Origin": f"http://127.0.0.1:{port}"})
         job = json.loads(body)
         for _ in range(600):
             job = json.loads(_req(port, "GET", f"/api/job?id={job['id']}")[1])
@@ -182,3 +187,10 @@ def test_run_directories_browsed_and_confined(tmp_path):
     finally:
         srv.shutdown()
         srv.server_close()
+
+
+def test_cli_app_refuses_bad_options(capsys):
+    from svrbench.bench.cli import main
+
+    assert main(["app", "--port", "70000"]) == 2 and "--port" in capsys.readouterr().err
+    assert main(["app", "--max-upload-mb", "0"]) == 2 and "--max-upload-mb" in capsys.readouterr().err

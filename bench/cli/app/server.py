@@ -130,7 +130,13 @@ def make_handler(engine, allowed_hosts: set[str]):
         def do_POST(self):  # noqa: N802
             if not self._host_ok():
                 return
+            origin = self.headers.get("Origin")
+            if origin is not None and origin not in {f"http://{h}" for h in allowed_hosts}:
+                return self._error(403, "cross-origin request refused")  # another site posting to this app
             url = urlparse(self.path)
+            ctype = self.headers.get("Content-Type", "").split(";")[0].strip().lower()
+            if url.path != "/api/upload" and ctype != "application/json":
+                return self._error(415, "send application/json")  # never a "simple" cross-site form post
             try:
                 if url.path == "/api/upload":
                     body = self._body(engine.max_upload)
