@@ -27,6 +27,8 @@ def add_arguments(p) -> None:
     p.add_argument("--image", help="reference image (image protocols; default: the GT rendered at the camera)")
     p.add_argument("--mask", help="mask of --image (default: its alpha, else its background)")
     p.add_argument("--cache", help="folder for GT renders (default: none)")
+    p.add_argument("--item-id", help="the GT's item id, for protocols with a per-item GT rotation table "
+                                    "(e.g. syncdreamer_gso30: the object's name in its evaluation set)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -120,7 +122,7 @@ def _run(args) -> int:
     pred, gt = load_mesh(args.pred, args.pred_frame), load_mesh(args.gt, args.gt_frame)
     load_s = time.perf_counter() - t0
     images = _image_inputs(args, gt) if proto.image is not None else None
-    res = evaluate_cell(pred, gt, proto, images, load_s=load_s).to_json()
+    res = evaluate_cell(pred, gt, proto, images, load_s=load_s, item_id=args.item_id).to_json()
     if args.json:
         print(json.dumps(res))
     else:

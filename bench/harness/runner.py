@@ -290,11 +290,11 @@ class Runner:
                                  gt_render_dir(self.out, task.input_hash), self.cfg.seed)
             res = evaluate_cell(meshes["pred"], meshes["gt"], proto, images, bool(task.item.textured), load_s)
             if rec.trace:
-                common["trace"] = tuple(evaluate_trace(rec.trace, rec.frame, meshes["gt"], proto))
+                common["trace"] = tuple(evaluate_trace(rec.trace, rec.frame, meshes["gt"], proto, task.item.id))
             timings = {"reconstruct_s": rec_s, **res.timings}
             timings["total_s"] = sum(v for k, v in timings.items() if k != "total_s")
             return self._write(task, pn, "ok", metrics=res.metrics, alignment=res.alignment, skipped=res.skipped,
-                               timings=timings, notes=res.notes, **common)
+                               timings=timings, notes=res.notes, distances=res.distances, **common)
         except Exception as e:
             traceback.print_exc()
             return self._write(task, pn, "failed", error=_err(e), timings={"reconstruct_s": rec_s}, **common)

@@ -214,3 +214,16 @@ def test_trace_steps_are_scored_on_the_protocols_geometry_metrics(tmp_path):
     assert cd[0] > cd[1] > cd[2] and cd[2] < 0.02  # the last is the GT itself, up to sampling
     assert set(out[0]["metrics"]) == set(proto.geometry_metrics) and out[0]["label"] == "it0"
     assert "metrics" not in out[3] and "missing.ply" in out[3]["error"]
+
+
+def test_item_id_selects_the_per_object_gt_rotation(tmp_path, capsys):
+    """syncdreamer_gso30 rotates the GT by its per-object angle (none for an object not in its table) and
+    takes the prediction as given: the GT scored against itself is exact only when no rotation applies."""
+    m = asym_mesh()
+    m.apply_translation(-m.bounds.mean(axis=0))
+    m.apply_scale(1.0 / m.extents.max())  # already in the protocol's GT normalisation (bbox centred, longest 1)
+    gt = save(m, tmp_path / "gt.obj")
+    args = (gt, gt, "--protocol", "syncdreamer_gso30", "--metrics", "chamfer_l1")
+    _, plain, _ = cli_json(*args, "--item-id", "not_in_the_table", capsys=capsys)
+    _, rotated, _ = cli_json(*args, "--item-id", "alarm", capsys=capsys)  # 270 deg in its table
+    assert plain["metrics"]["chamfer_l1"] < 0.01 < rotated["metrics"]["chamfer_l1"]

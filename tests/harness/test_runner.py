@@ -92,6 +92,10 @@ command = ["{PY}", "-c", "print('wrote nothing')"]
     assert "boom on purpose" in recs[("raises", "onet", "ball")]["error"]
     assert recs[("oracle", "onet", "ball")]["metrics"]["chamfer_l1"] < 1e-2
     assert recs[("oracle", "onet", "ball")]["metrics"]["fscore"]["0.01"] > 99
+    from svrbench.metrics.histogram import fscore_at  # the record keeps both distance directions' histograms
+
+    f_hist = fscore_at(recs[("oracle", "onet", "ball")]["distances"]["native"], 0.01)  # onet: no alignment
+    assert f_hist.exact and f_hist.fscore == pytest.approx(recs[("oracle", "onet", "ball")]["metrics"]["fscore"]["0.01"])
     assert "render" in recs[("oracle", "onet", "ball")]["skipped"]  # geometry-only protocol: no renders
     assert (out / "logs" / "oracle" / "ball.log").exists()
     capsys.readouterr()
