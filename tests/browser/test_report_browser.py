@@ -21,9 +21,9 @@ def report(tmp_path_factory) -> Path:
     from svrbench.reports.pages import build_site
     from svrbench.reports.run import load_run
 
-    tmp = tmp_path_factory.mktemp("browser")
-    out = tmp / "report"
-    build_site(load_run(tiny_run(tmp)), out, views=2, size=96, convergence_counts=(300, 3000))
+    out = tmp_path_factory.mktemp("browser") / "report"
+    build_site(load_run(tiny_run(tmp_path_factory.getbasetemp() / "tinyrun")), out, views=2, size=96,
+               convergence_counts=(300, 3000))
     return out
 
 

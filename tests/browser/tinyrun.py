@@ -13,12 +13,14 @@ EVIL_ITEM_FILE = 'ball"\'<b>&<script>window.__pwned=2'
 
 
 def tiny_run(tmp: Path) -> Path:
+    """The run under ``tmp`` (``tmp/out``). Called again on the same folder (several test modules of one
+    session share ``getbasetemp() / "tinyrun"``), the runner finds every record cached and computes nothing."""
     from svrbench.bench.harness.config import load_config
     from svrbench.bench.harness.executors import InlineExecutor
     from svrbench.bench.harness.runner import Runner
 
     meshes = tmp / "meshes"
-    meshes.mkdir(parents=True)
+    meshes.mkdir(parents=True, exist_ok=True)
     trimesh.creation.icosphere(2, 0.5).export(meshes / f"{EVIL_ITEM_FILE}.ply")
     trimesh.creation.box((1.0, 0.5, 0.3)).export(meshes / "brick.obj")
     cfg = tmp / "run.toml"

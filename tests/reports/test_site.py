@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +19,10 @@ from svrbench.reports.site import page_name, script_json
 
 from htmlcheck import check_page
 
-EVIL_LABEL = 'hull"\'</table><script>window.__pwned=1</script>'
-EVIL_ITEM_FILE = 'ball"\'<b>&<script>x'  # a file name cannot hold "/", so "</table>" goes into a record below
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "browser"))
+from tinyrun import EVIL_LABEL, tiny_run  # noqa: E402
+
 EVIL_ITEM = 'it</table></td><script>window.__pwned=2</script>"\'&amp;'
-OUR_SCRIPTS = {"assets/report.js", "assets/plotly.min.js"}
 
 
 def _check_scripts(c, page: Path) -> None:
@@ -34,33 +35,9 @@ def _check_scripts(c, page: Path) -> None:
 
 @pytest.fixture(scope="module")
 def real_run(tmp_path_factory) -> Path:
-    """A folder run: two meshes (one with a hostile file name), oracle and hull1v (hostile label), onet + one2345_approx."""
-    from svrbench.bench.harness.config import load_config
-    from svrbench.bench.harness.executors import InlineExecutor
-    from svrbench.bench.harness.runner import Runner
-
-    tmp = tmp_path_factory.mktemp("site")
-    meshes = tmp / "meshes"
-    meshes.mkdir()
-    trimesh.creation.icosphere(2, 0.5).export(meshes / f"{EVIL_ITEM_FILE}.ply")
-    trimesh.creation.box((1.0, 0.5, 0.3)).export(meshes / "brick.obj")
-    cfg = tmp / "run.toml"
-    cfg.write_text(f"""
-[run]
-out = "{tmp / 'out'}"
-[dataset]
-name = "folder"
-path = "meshes"
-[[methods]]
-id = "oracle"
-[[methods]]
-id = "hull1v"
-label = {json.dumps(EVIL_LABEL)}
-[protocols]
-names = ["onet", "one2345_approx"]
-""")
-    Runner(load_config(cfg), executor=InlineExecutor(), progress=False).run()
-    return tmp / "out"
+    """tests/browser/tinyrun.py's run (two folder meshes, one hostile file name; oracle and hull1v with a hostile
+    label; onet and one2345_approx), shared with the browser tests of the same session."""
+    return tiny_run(tmp_path_factory.getbasetemp() / "tinyrun")
 
 
 def test_report_pages_renders_viewer_and_escaping(real_run, tmp_path):
