@@ -20,7 +20,7 @@ from pathlib import Path
 
 from svrbench.bench.core.errors import InputError
 from svrbench.datasets.base import Item, View
-from svrbench.datasets.spec import DatasetSpec, item_error, seeded_item_camera
+from svrbench.datasets.spec import DatasetSpec, item_error, raise_item_error, seeded_item_camera
 
 SPEC = DatasetSpec(
     name="3d-future", version="1", frame="y-up",
@@ -116,8 +116,7 @@ class Future3DDataset:
     def reference_view(self, item: Item) -> View:
         from svrbench.datasets.views import render_reference_view
 
-        if item.meta.get("error"):
-            raise InputError(item.id, str(item.meta["error"]))
+        raise_item_error(item)
         return render_reference_view(item)
 
 

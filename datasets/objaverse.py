@@ -22,7 +22,7 @@ from pathlib import Path
 
 from svrbench.bench.core.errors import InputError
 from svrbench.datasets.base import Item, View
-from svrbench.datasets.spec import DatasetSpec, item_error, seeded_item_camera
+from svrbench.datasets.spec import DatasetSpec, item_error, raise_item_error, seeded_item_camera
 
 SPEC = DatasetSpec(
     name="objaverse", version="1", frame="y-up",
@@ -124,8 +124,7 @@ class ObjaverseDataset:
     def reference_view(self, item: Item) -> View:
         from svrbench.datasets.views import render_reference_view
 
-        if item.meta.get("error"):
-            raise InputError(item.id, str(item.meta["error"]))
+        raise_item_error(item)
         return render_reference_view(item)
 
 

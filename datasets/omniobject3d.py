@@ -25,7 +25,7 @@ import numpy as np
 
 from svrbench.bench.core.errors import InputError
 from svrbench.datasets.base import Item, View
-from svrbench.datasets.spec import DatasetSpec, item_error, seeded_item_camera
+from svrbench.datasets.spec import DatasetSpec, item_error, raise_item_error, seeded_item_camera
 
 SPEC = DatasetSpec(
     name="omniobject3d", version="1", frame="y-up", licence="CC BY 4.0",
@@ -154,8 +154,7 @@ class OmniObject3DDataset:
         from svrbench.datasets.pinhole import Leveling, leveled_view
         from svrbench.datasets.views import render_reference_view
 
-        if item.meta.get("error"):
-            raise InputError(item.id, str(item.meta["error"]))
+        raise_item_error(item)
         if item.meta.get("render"):
             return leveled_view(item.meta["render"], None, item.camera, Leveling.from_dict(item.meta["leveling"]),
                                 "dataset")

@@ -34,7 +34,7 @@ import numpy as np
 
 from svrbench.bench.core.errors import InputError
 from svrbench.datasets.base import Item, View
-from svrbench.datasets.spec import DatasetSpec, item_error
+from svrbench.datasets.spec import DatasetSpec, item_error, raise_item_error
 
 PIX3D_FRAME = "matrix:-1,0,0,0,1,0,0,0,-1"
 SENSOR_WIDTH_MM = 32.0
@@ -192,8 +192,7 @@ class Pix3DDataset:
     def reference_view(self, item: Item) -> View:
         from svrbench.datasets.pinhole import Leveling, leveled_view
 
-        if item.meta.get("error"):
-            raise InputError(item.id, str(item.meta["error"]))
+        raise_item_error(item)
         return leveled_view(item.meta["photo"], item.meta["photo_mask"], item.camera,
                             Leveling.from_dict(item.meta["leveling"]), "photo")
 

@@ -38,6 +38,12 @@ def item_error(where: object, problem: str) -> str:
     return str(InputError(where, problem))
 
 
+def raise_item_error(item) -> None:
+    """Raise the InputError an item carries in ``meta["error"]`` (its loader could not read its files)."""
+    if item.meta and item.meta.get("error"):
+        raise InputError(item.id, str(item.meta["error"]))
+
+
 def seeded_item_camera(mesh_path, frame: str, key: str, seed: int, meta: dict):
     """The seeded default reference camera of a GT mesh (render.reference.seeded_camera), or None with
     ``meta["error"]`` set when the mesh cannot be read (that item fails, iteration goes on)."""

@@ -21,7 +21,6 @@ the input camera's azimuth; false = the method's own object frame, e.g. Point-E)
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -298,7 +297,7 @@ def preset_ids(directory: Path | None = None) -> list[str]:
 
 def load_preset(name: str | Path, directory: Path | None = None) -> Preset:
     """A preset by id (``methods/presets/<id>.toml``) or by path to a ``.toml``."""
-    from svrbench.bench.core.inputs import check_input_file
+    from svrbench.bench.core.jsonio import read_toml
 
     p = Path(name)
     if p.suffix != ".toml":
@@ -307,12 +306,7 @@ def load_preset(name: str | Path, directory: Path | None = None) -> Preset:
             from svrbench.bench.core.registry import suggest
 
             raise InputError("preset", f"unknown method preset {name!r}{suggest(name, preset_ids(directory))}")
-    check_input_file(p, 16 << 20, "preset")
-    try:
-        data = tomllib.loads(p.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise InputError(p, f"not valid TOML: {e}") from None
-    return parse_preset(data, p)
+    return parse_preset(read_toml(p), p)
 
 
 def load_presets(directory: Path | None = None) -> list[Preset]:

@@ -10,6 +10,7 @@ elevation 20, azimuth 0, looking at the bbox centre from a radius that fits the 
 
 from __future__ import annotations
 
+from svrbench.bench.cli._guard import one_line_errors
 from svrbench.bench.core.errors import InputError
 from svrbench.bench.core.imageio import read_camera_json
 from svrbench.bench.render.rigs import render_rig
@@ -33,14 +34,8 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed for random rigs and the sampler")
 
 
+@one_line_errors()  # numpy warnings and OSErrors keep the one-line error promise
 def run(args) -> int:
-    from svrbench.bench.cli._guard import one_line_errors
-
-    with one_line_errors():
-        return _run(args)
-
-
-def _run(args) -> int:
     from svrbench.bench.core.inputs import check_input_file
     from svrbench.bench.harness.paths import make_output_dir
 

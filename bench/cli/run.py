@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from svrbench.bench.cli._guard import one_line_errors
+
 
 def add_arguments(p) -> None:
     p.add_argument("config", help="run config (TOML)")
@@ -17,14 +19,8 @@ def add_arguments(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
+@one_line_errors()  # numpy warnings and OSErrors keep the one-line error promise
 def run(args) -> int:
-    from svrbench.bench.cli._guard import one_line_errors
-
-    with one_line_errors():
-        return _run(args)
-
-
-def _run(args) -> int:
     from dataclasses import replace
     from pathlib import Path
 

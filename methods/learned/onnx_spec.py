@@ -153,13 +153,7 @@ def parse_spec(d: Mapping, base_dir: str | Path = ".", where: str = "onnx spec")
 
 def load_spec(path: str | Path) -> OnnxSpec:
     """Read and validate a spec TOML file."""
-    import tomllib
+    from svrbench.bench.core.jsonio import read_toml
 
     path = Path(path)
-    if not path.exists():
-        raise InputError(path, "ONNX method spec file not found")
-    try:
-        d = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise InputError(path, f"not valid TOML ({e})") from None
-    return parse_spec(d, path.parent, where=str(path))
+    return parse_spec(read_toml(path), path.parent, where=str(path))

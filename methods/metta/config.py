@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 from pathlib import Path
 from typing import Mapping
 
 from svrbench.bench.core.errors import InputError
+from svrbench.bench.core.jsonio import read_toml
+from svrbench.bench.core.registry import suggest
 
 PRESET_DIR = Path(__file__).parent / "presets"
 
@@ -55,13 +56,10 @@ def load_preset(name_or_path: str) -> dict:
     p = Path(name_or_path)
     if not p.suffix:
         p = PRESET_DIR / f"{name_or_path}.toml"
-    if not p.is_file():
-        known = sorted(q.stem for q in PRESET_DIR.glob("*.toml"))
-        raise InputError(p, f"no such MeTTA preset (shipped: {', '.join(known)})")
-    try:
-        data = tomllib.loads(p.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise InputError(p, f"cannot read the preset: {e}") from None
+        if not p.is_file():
+            known = [q.stem for q in PRESET_DIR.glob("*.toml")]
+            raise InputError(p, f"no such MeTTA preset{suggest(name_or_path, known, '(shipped)')}")
+    data = read_toml(p)
     out: dict = {}
     for section, table in data.items():
         if not isinstance(table, Mapping):
