@@ -20,7 +20,9 @@ from typing import Mapping
 
 import numpy as np
 
-KNOWN_NEEDS = ("mask", "camera", "gt_mesh")
+from svrbench.methods.base import NEEDS
+
+KNOWN_NEEDS = NEEDS  # the one list, beside MethodInfo
 
 
 @dataclass(frozen=True)

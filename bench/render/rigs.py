@@ -150,7 +150,9 @@ def _rigs() -> dict[str, RigSpec]:
 def rig_spec(name: str) -> RigSpec:
     rigs = _rigs()
     if name not in rigs:
-        raise InputError("rig", f"unknown rig {name!r}; known: {', '.join(rigs)}")
+        from svrbench.bench.core.registry import suggest
+
+        raise InputError("rig", f"unknown rig {name!r}{suggest(name, rigs)}")
     return rigs[name]
 
 
