@@ -206,8 +206,12 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
             rows = [r for r in run.records if r.method == m and r.protocol == p]
             if rows:
                 results.append({"protocol": p, **results_view(rows, "item", lambda r: "../" + ihref(r.item))})
+        first = _record(next((r for r in run.records if r.method == m), None))
+        spec = dict(first.method) if first is not None else {}
+        facts = [("id", str(spec.get("id", "unknown"))), ("version", str(spec.get("version", "unknown"))),
+                 ("options", json.dumps((spec.get("spec") or {}).get("options", {}), sort_keys=True, default=str))]
         html = env.get_template("method.html.j2").render(**common, base="../", method=m, results=results,
-                                                         renders=method_rows[m], shown=shown)
+                                                         renders=method_rows[m], shown=shown, facts=facts)
         (out / "methods" / page_name(m)).write_text(html, encoding="utf-8")
 
     # ---- index ---------------------------------------------------------------------------------------

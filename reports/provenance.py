@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from collections import Counter
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from svrbench.bench.core.errors import SvrbenchError
 
@@ -30,23 +31,25 @@ class Provenance:
     methods: tuple[dict, ...] = field(default_factory=tuple)
 
 
-def _text(v) -> str:
+def _text(v, nested: bool = False) -> str:
     if isinstance(v, dict):
-        return ", ".join(f"{k}={_text(x)}" for k, x in v.items())
+        inner = ", ".join(f"{k}={_text(x, True)}" for k, x in v.items())
+        return "{" + inner + "}" if nested else inner
     if isinstance(v, (list, tuple)):
-        return ", ".join(_text(x) for x in v)
+        return ", ".join(_text(x, True) for x in v)
     return "null" if v is None else str(v)
 
 
 def _protocol_files(recorded: dict) -> list[dict]:
-    from svrbench.bench.eval.protocol import load_protocol
+    from svrbench.bench.eval.protocol import PROTOCOL_DIR, load_protocol
 
     out = []
     for name, version in sorted(recorded.items()):
         entry = {"name": str(name), "recorded_version": _text(version), "file": "", "current_version": "", "note": ""}
         try:
             p = load_protocol(name)
-            entry["file"] = str(p.source)
+            src = Path(str(p.source))
+            entry["file"] = str(src if src.is_absolute() else PROTOCOL_DIR / src)
             entry["current_version"] = str(p.version)
             if str(p.version) != str(version):
                 entry["note"] = "preset changed since the run: a re-run recomputes these records"
@@ -91,7 +94,7 @@ def build_provenance(run) -> Provenance:
         methods.setdefault(r.method, {"label": r.method, "protocols": set(), "items": set()})
         methods[r.method]["protocols"].add(r.protocol)
         methods[r.method]["items"].add(r.item)
-    mlist = tuple({"label": m, "protocols": ", ".join(sorted(d["protocols"])), "items": len(d["items"])}
+    mlist = tuple({"label": m, "protocols": ", ".join(sorted(d["protocols"])), "n_items": len(d["items"])}
                   for m, d in sorted(methods.items()))
     return Provenance(tuple(facts), config_text, tuple(protocols), tuple(packages),
                       tuple(sorted(reasons.items(), key=lambda x: (-x[1], x[0]))), mlist)

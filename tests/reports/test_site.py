@@ -64,6 +64,7 @@ def test_report_pages_renders_viewer_and_escaping(real_run, tmp_path):
     from svrbench.reports.published import published_names
 
     assert all(f'id="paper-{p}"' in index for p in published_names())  # paper tables beside ours
+    assert "built-in method" not in index and "onet.toml" in index  # provenance: counts and preset files
     assert "config hash" in index and "git commit" in index and "plotly" not in index.split("<body>")[1].split("assets/")[0]
     item = out / "items" / page_name("brick")
     text = item.read_text()
