@@ -42,6 +42,9 @@ def run(args: argparse.Namespace) -> int:
 
         rig_spec(args.rig)  # unknown rig: InputError naming the known ones
     run_data = load_run(args.run_dir)
+    if args.align_protocol is not None and args.align_protocol not in run_data.protocols:
+        raise InputError("--align-protocol", f"no records under {args.align_protocol!r}; the run has "
+                                             f"{', '.join(run_data.protocols)}")
     out = Path(args.out) if args.out else Path(args.run_dir) / "report"
     try:
         res = build_site(run_data, out, renders=not args.no_renders, viewer=not args.no_viewer, rig=args.rig,

@@ -157,3 +157,5 @@ def test_cli_report_prints_index_and_a_line_per_item(tmp_path, capsys):
         ["report items [1/2] a", "report items [2/2] b"]
     assert main(["report", str(run), "--size", "5"]) == 2  # bad option: one line, exit 2
     assert "--size" in capsys.readouterr().err
+    assert main(["report", str(run), "--align-protocol", "nope"]) == 2
+    assert "the run has onet" in capsys.readouterr().err
