@@ -19,8 +19,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from svrbench.bench.core.errors import InputError
-from svrbench.datasets.base import Item, View
-from svrbench.datasets.spec import DatasetSpec, item_error, raise_item_error, seeded_item_camera
+from svrbench.datasets.base import Item
+from svrbench.datasets.spec import DatasetSpec, SpecDataset, item_error, seeded_item_camera
 
 SPEC = DatasetSpec(
     name="3d-future", version="1", frame="y-up",
@@ -38,14 +38,10 @@ def _norm(v) -> str | None:
     return v.lower().replace(" / ", "/") if isinstance(v, str) else None
 
 
-class Future3DDataset:
+class Future3DDataset(SpecDataset):
     """``load_dataset("3d-future", root=..., mesh="raw_model", categories=None, super_categories=None,
     model_ids=None, seed=0)``; category names compare lower-cased (``"chair"``, ``"cabinet/shelf/desk"``)."""
 
-    name = SPEC.name
-    version = SPEC.version
-    frame = SPEC.frame
-    attribution = SPEC.attribution
     spec = SPEC
 
     def __init__(self, root: str | Path, mesh: str = "raw_model", categories: list[str] | None = None,
@@ -112,12 +108,6 @@ class Future3DDataset:
         if self._items is None:
             self._items = [self._item(i, e) for i, e in self._entries]
         return list(self._items)
-
-    def reference_view(self, item: Item) -> View:
-        from svrbench.datasets.views import render_reference_view
-
-        raise_item_error(item)
-        return render_reference_view(item)
 
 
 __all__ = ["Future3DDataset", "SPEC", "MESHES"]

@@ -21,8 +21,8 @@ import json
 from pathlib import Path
 
 from svrbench.bench.core.errors import InputError
-from svrbench.datasets.base import Item, View
-from svrbench.datasets.spec import DatasetSpec, item_error, raise_item_error, seeded_item_camera
+from svrbench.datasets.base import Item
+from svrbench.datasets.spec import DatasetSpec, SpecDataset, item_error, seeded_item_camera
 
 SPEC = DatasetSpec(
     name="objaverse", version="1", frame="y-up",
@@ -50,13 +50,9 @@ def read_index(root: Path, stem: str, what: str):
     return None
 
 
-class ObjaverseDataset:
+class ObjaverseDataset(SpecDataset):
     """``load_dataset("objaverse", root=..., uids=None, categories=None, seed=0)``."""
 
-    name = SPEC.name
-    version = SPEC.version
-    frame = SPEC.frame
-    attribution = SPEC.attribution
     spec = SPEC
 
     def __init__(self, root: str | Path, uids: list[str] | None = None, categories: list[str] | None = None,
@@ -120,12 +116,6 @@ class ObjaverseDataset:
             meta_all = self._licences()
             self._items = [self._item(u, meta_all) for u in self._uids]
         return list(self._items)
-
-    def reference_view(self, item: Item) -> View:
-        from svrbench.datasets.views import render_reference_view
-
-        raise_item_error(item)
-        return render_reference_view(item)
 
 
 __all__ = ["ObjaverseDataset", "SPEC", "read_index"]

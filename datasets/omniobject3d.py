@@ -25,7 +25,7 @@ import numpy as np
 
 from svrbench.bench.core.errors import InputError
 from svrbench.datasets.base import Item, View
-from svrbench.datasets.spec import DatasetSpec, item_error, raise_item_error, seeded_item_camera
+from svrbench.datasets.spec import DatasetSpec, SpecDataset, item_error, raise_item_error, seeded_item_camera
 
 SPEC = DatasetSpec(
     name="omniobject3d", version="1", frame="y-up", licence="CC BY 4.0",
@@ -92,14 +92,10 @@ def render_camera(transforms: Path, view: int):
     return image, cam, lev
 
 
-class OmniObject3DDataset:
+class OmniObject3DDataset(SpecDataset):
     """``load_dataset("omniobject3d", root=..., categories=None, view=0, renders=None, seed=0)``;
     ``renders``: the blender_renders folder (default ``<root>/blender_renders`` when present; ``False``: none)."""
 
-    name = SPEC.name
-    version = SPEC.version
-    frame = SPEC.frame
-    attribution = SPEC.attribution
     spec = SPEC
 
     def __init__(self, root: str | Path, categories: list[str] | None = None, view: int = 0,

@@ -34,7 +34,7 @@ import numpy as np
 
 from svrbench.bench.core.errors import InputError
 from svrbench.datasets.base import Item, View
-from svrbench.datasets.spec import DatasetSpec, item_error, raise_item_error
+from svrbench.datasets.spec import DatasetSpec, SpecDataset, item_error, raise_item_error
 
 PIX3D_FRAME = "matrix:-1,0,0,0,1,0,0,0,-1"
 SENSOR_WIDTH_MM = 32.0
@@ -99,14 +99,10 @@ def _split_images(path: Path) -> set[str]:
     return {os.path.normpath(n) for n in names}
 
 
-class Pix3DDataset:
+class Pix3DDataset(SpecDataset):
     """``load_dataset("pix3d", root=..., categories=None, split=None, seed=0)``; ``split``: a JSON list of
     image paths or a COCO-style file (``images[].file_name``), relative paths resolved against ``root``."""
 
-    name = SPEC.name
-    version = SPEC.version
-    frame = SPEC.frame
-    attribution = SPEC.attribution
     spec = SPEC
 
     def __init__(self, root: str | Path, categories: list[str] | None = None, split: str | Path | None = None,

@@ -33,6 +33,25 @@ class DatasetSpec:
                 raise InputError(f"dataset spec {self.name!r}", f"{k} is empty")
 
 
+class SpecDataset:
+    """Base of the loaders declared by a :class:`DatasetSpec` (class attribute ``spec``): ``name``,
+    ``version``, ``frame`` and ``attribution`` are read from it; the default reference view is the GT
+    rendered at the item's camera (an item that could not be read raises its recorded error)."""
+
+    spec: DatasetSpec
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        for k in ("name", "version", "frame", "attribution"):
+            setattr(cls, k, getattr(cls.spec, k))
+
+    def reference_view(self, item):
+        from svrbench.datasets.views import render_reference_view
+
+        raise_item_error(item)
+        return render_reference_view(item)
+
+
 def item_error(where: object, problem: str) -> str:
     """The one-line error text an item carries in ``meta["error"]`` (the runner fails that item only)."""
     return str(InputError(where, problem))
