@@ -15,7 +15,7 @@ from typing import Mapping
 
 from svrbench.reports.convergence import Convergence
 from svrbench.reports.run import Run
-from svrbench.reports.site import method_colours
+from svrbench.reports.site import method_colours, plot_safe
 from svrbench.reports.tables import Table
 from svrbench.reports.workprecision import WorkPrecision, work_precision
 
@@ -209,19 +209,19 @@ def write_figures(run: Run, per: Mapping[str, Table], out: Path, convergence: Co
         note = (f"{wp.left_out} record(s) without a finite value or run time left out. " if wp.left_out else "") + \
             " ".join(wp.notes) + (f" Pareto front: {', '.join(wp.pareto)}." if wp.pareto else "")
         figs.append({"title": f"Work-precision, protocol {name}: {col.label} against run time",
-                     "div": f"fig-{stem}", "data": wp_plotly(wp, colours, f"fig-{stem}"),
+                     "div": f"fig-{stem}", "data": plot_safe(wp_plotly(wp, colours, f"fig-{stem}")),
                      "static": [p.relative_to(out).as_posix() for p in files], "note": note})
         if any(s.traces for s in wp.series):
             stem = f"anytime_{k}_{_slug(name)}"
             files = _save(wp_matplotlib(wp, colours, anytime=True), fdir, stem)
             figs.append({"title": f"Anytime curves, protocol {name}: {col.label} against elapsed time (record traces)",
-                         "div": f"fig-{stem}", "data": wp_plotly(wp, colours, f"fig-{stem}", anytime=True),
+                         "div": f"fig-{stem}", "data": plot_safe(wp_plotly(wp, colours, f"fig-{stem}", anytime=True)),
                          "static": [p.relative_to(out).as_posix() for p in files],
                          "note": "Faint: one item's trace; bold: the per-step median over items."})
     if convergence is not None:
         files = _save(convergence_matplotlib(convergence), fdir, "convergence")
         figs.append({"title": "Estimator convergence: Chamfer-L1 and F-score against the sample count",
-                     "div": "fig-convergence", "data": convergence_plotly(convergence, "fig-convergence"),
+                     "div": "fig-convergence", "data": plot_safe(convergence_plotly(convergence, "fig-convergence")),
                      "static": [p.relative_to(out).as_posix() for p in files],
                      "note": f"{convergence.pair}; mean and min–max over seeds; labels: seconds per estimate."})
     return figs

@@ -14,7 +14,7 @@ import numpy as np
 
 from svrbench.bench.core.errors import SvrbenchError
 from svrbench.reports.run import Row, Run
-from svrbench.reports.site import VIEWER_FACES, method_colours, page_name, results_view, table_view
+from svrbench.reports.site import VIEWER_FACES, method_colours, page_name, plot_safe, results_view, table_view
 
 
 def _protocols(names: Iterable[str]) -> dict:
@@ -196,7 +196,7 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
         html = env.get_template("item.html.j2").render(
             **common, base="../", item=item, category=next((r.category for r in run.records if r.item == item), None),
             input_png=input_png, input_why=view_why, views=[v.name for v in vspecs], grid=grid, results=results,
-            shown=shown, viewer=traces if viewer else None)
+            shown=shown, viewer=plot_safe(traces) if viewer else None)
         (page_dir / page_name(item)).write_text(html, encoding="utf-8")
 
     # ---- method pages --------------------------------------------------------------------------------

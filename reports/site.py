@@ -58,6 +58,19 @@ def script_json(data) -> str:
             .replace("\u2028", "\\u2028").replace("\u2029", "\\u2029"))
 
 
+def plot_safe(spec):
+    """A plotly spec with ``&``, ``<`` and ``>`` in every string written as entities: plotly renders a subset
+    of HTML in names, titles and hover text (``<b>``, ``<a href>``), so a label must never be read as markup;
+    plotly decodes the entities back, so the text shows exactly as given."""
+    if isinstance(spec, str):
+        return spec.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    if isinstance(spec, dict):
+        return {k: plot_safe(v) for k, v in spec.items()}
+    if isinstance(spec, (list, tuple)):
+        return [plot_safe(v) for v in spec]
+    return spec
+
+
 def value_text(r: Row, key: str) -> str:
     """A per-item metric as shown: ``inf``/``-inf`` spelled out, null with its reason, absent as empty."""
     if key not in r.metrics:

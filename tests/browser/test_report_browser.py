@@ -96,6 +96,8 @@ def test_item_page_viewer_and_links(report, browser):
     viewer = d.find_element(By.ID, "viewer")
     d.execute_script("arguments[0].scrollIntoView()", viewer)
     assert canvas_drawn(d, viewer)
+    legend = [e.text for e in d.find_elements(By.CSS_SELECTOR, "#viewer .legendtext")]
+    assert EVIL_LABEL in legend  # plotly shows the label as plain text, markup and all
     imgs = d.execute_script("return Array.from(document.images).map(i => [i.naturalWidth, i.src])")
     assert imgs and all(w > 0 for w, _ in imgs)  # every thumbnail loaded
     assert console_errors(d) == [] and all(u.startswith("file://") for u in requested_urls(d))

@@ -69,7 +69,8 @@ def test_report_pages_renders_viewer_and_escaping(real_run, tmp_path):
     item = out / "items" / page_name("brick")
     text = item.read_text()
     data = json.loads(re.search(r'<script type="application/json" id="mesh-data">(.*?)</script>', text, re.S).group(1))
-    assert [d["name"] for d in data] == ["ground truth", EVIL_LABEL, "oracle"]
+    evil_plot = EVIL_LABEL.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")  # never plotly markup
+    assert [d["name"] for d in data] == ["ground truth", evil_plot, "oracle"]
     assert [d["visible"] for d in data] == [True, True, "legendonly"]  # GT and the first method; others on a click
     gt, oracle = np.c_[data[0]["x"], data[0]["y"], data[0]["z"]], np.c_[data[2]["x"], data[2]["y"], data[2]["z"]]
     assert np.allclose(gt.min(0), oracle.min(0), atol=1e-3) and np.allclose(gt.max(0), oracle.max(0), atol=1e-3)

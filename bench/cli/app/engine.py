@@ -214,7 +214,9 @@ class Engine:
             from svrbench.reports.meshes import apply
 
             traces.append(_trace(info.id, apply(transform, pred.vertices), pred.faces, "#1f77b4", 0.9))
-            result["traces"] = traces
+            from svrbench.reports.site import plot_safe
+
+            result["traces"] = plot_safe(traces)
             job.result = result
             self._stage(job, "done")
             job.state = "done"
