@@ -6,10 +6,10 @@ order, ``--metrics`` expands its aliases, and tables take labels, arrows and cap
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 
 from svrbench.bench.core.errors import InputError
+from svrbench.bench.core.registry import suggest
 from svrbench.metrics.image import PSNR_CAP_DB  # noqa: F401  (rig means cap inf dB here; tables count capped cells)
 
 
@@ -66,9 +66,7 @@ def expand_metric_names(names, where: str) -> tuple[str, ...]:
             continue
         for m in ALIASES.get(n, (n,)):
             if m not in METRICS:
-                near = difflib.get_close_matches(n, list(METRICS) + list(ALIASES), 1)
-                hint = f"; did you mean {near[0]!r}?" if near else ""
-                raise InputError(where, f"unknown metric {n!r}{hint}")
+                raise InputError(where, f"unknown metric {n!r}{suggest(n, [*METRICS, *ALIASES])}")
             if m not in out:
                 out.append(m)
     if not out:

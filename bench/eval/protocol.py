@@ -298,11 +298,9 @@ def load_protocol(name_or_path: str) -> Protocol:
     if path.suffix != ".toml":
         path = PROTOCOL_DIR / f"{name_or_path}.toml"
         if not path.exists():
-            import difflib
+            from svrbench.bench.core.registry import suggest
 
-            near = difflib.get_close_matches(name_or_path, protocol_names(), 1)
-            hint = f"; did you mean {near[0]!r}?" if near else f"; known: {', '.join(protocol_names())}"
-            raise InputError("--protocol", f"unknown protocol {name_or_path!r}{hint}")
+            raise InputError("--protocol", f"unknown protocol {name_or_path!r}{suggest(name_or_path, protocol_names())}")
     p = parse_protocol(read_toml(path), path.name)
     if path.parent == PROTOCOL_DIR and p.name != path.stem:
         raise InputError(f"{path.name}: name", f"must equal the file stem {path.stem!r}")
