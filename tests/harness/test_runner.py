@@ -4,6 +4,7 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import trimesh
@@ -174,7 +175,8 @@ def test_a_worker_builds_only_its_own_method(tmp_path):
     assert set(by_method["oracle"]) == {"ok"} and set(by_method["elipsoid"]) == {"failed"}
 
 
-@pytest.mark.parametrize("name", ["default.toml", "one2345.toml", "metta.toml"])
+@pytest.mark.parametrize("name", sorted(p.name for p in (Path(__file__).resolve().parents[2] / "bench" / "configs")
+                                         .glob("*.toml")))
 def test_shipped_run_configs_load_and_name_known_methods(name):
     from pathlib import Path
 
