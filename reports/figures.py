@@ -88,7 +88,8 @@ def wp_matplotlib(wp: WorkPrecision, colours: Mapping[str, str], anytime: bool =
     if not anytime:
         med = {s.method: s.median for s in wp.series if s.median}
         for mid, labels in wp.sweeps:
-            ax.plot([med[m][0] for m in labels], [med[m][1] for m in labels], color="#444", lw=1.5, zorder=2)
+            ax.plot([med[m][0] for m in labels], [med[m][1] for m in labels], color="#444", lw=1.5, zorder=2,
+                    label=tx(f"sweep: {mid}"))
         if len(wp.pareto) > 1:
             ax.plot([med[m][0] for m in wp.pareto], [med[m][1] for m in wp.pareto], ls="--", color="black", lw=1,
                     drawstyle="steps-post", zorder=1, label="Pareto front")
@@ -207,7 +208,8 @@ def write_figures(run: Run, per: Mapping[str, Table], out: Path, convergence: Co
         stem = f"wp_{k}_{_slug(name)}"
         files = _save(wp_matplotlib(wp, colours), fdir, stem)
         note = (f"{wp.left_out} record(s) without a finite value or run time left out. " if wp.left_out else "") + \
-            " ".join(wp.notes) + (f" Pareto front: {', '.join(wp.pareto)}." if wp.pareto else "")
+            " ".join(wp.notes) + "".join(f" Sweep {mid}: {' → '.join(ls)}." for mid, ls in wp.sweeps) + \
+            (f" Pareto front: {', '.join(wp.pareto)}." if wp.pareto else "")
         figs.append({"title": f"Work-precision, protocol {name}: {col.label} against run time",
                      "div": f"fig-{stem}", "data": plot_safe(wp_plotly(wp, colours, f"fig-{stem}")),
                      "static": [p.relative_to(out).as_posix() for p in files], "note": note})
