@@ -99,6 +99,16 @@ def _convergence(run: Run, meshes, by, shown, protocols, counts, notes):
     return None
 
 
+def _method_specs() -> dict:
+    """id -> the built-in's MethodSpec (kind, description, stand-in flag); empty when unavailable."""
+    try:
+        from svrbench.methods.registry import builtin_specs
+
+        return builtin_specs()
+    except (ImportError, SvrbenchError):
+        return {}
+
+
 def _paper_tables(run: Run, notes: list[str]) -> list[dict]:
     """Every published table (reports/published) beside this run's values, as display text."""
     from svrbench.reports.paper_tables import build_paper_table, paper_grid
@@ -140,6 +150,13 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
     thumbs = ThumbCache(out / "thumbs")
     notes: list[str] = []
     common = {"title": f"svrbench report — {run.run_dir.name}", "run_name": run.run_dir.name}
+
+    ids = {}  # label -> the record's method dict (id, version, spec)
+    for r in run.records:
+        if r.method not in ids and (rec := _record(r)) is not None:
+            ids[r.method] = dict(rec.method)
+    specs = _method_specs()
+    stand_ins = {m for m, d in ids.items() if (ms := specs.get(str(d.get("id")))) is not None and ms.stand_in}
 
     # ---- item pages (renders and viewer), collecting each method's thumbnails for its page ----------
     method_rows: dict[str, list[dict]] = {m: [] for m in methods}
@@ -206,10 +223,13 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
             rows = [r for r in run.records if r.method == m and r.protocol == p]
             if rows:
                 results.append({"protocol": p, **results_view(rows, "item", lambda r: "../" + ihref(r.item))})
-        first = _record(next((r for r in run.records if r.method == m), None))
-        spec = dict(first.method) if first is not None else {}
+        spec = ids.get(m, {})
         facts = [("id", str(spec.get("id", "unknown"))), ("version", str(spec.get("version", "unknown"))),
                  ("options", json.dumps((spec.get("spec") or {}).get("options", {}), sort_keys=True, default=str))]
+        if (ms := specs.get(str(spec.get("id")))) is not None:
+            facts += [("kind", ms.kind), ("description", ms.description)]
+            if ms.stand_in:
+                facts.append(("stand-in", "yes: parts of the published method are replaced (see the description)"))
         html = env.get_template("method.html.j2").render(**common, base="../", method=m, results=results,
                                                          renders=method_rows[m], shown=shown, facts=facts)
         (out / "methods" / page_name(m)).write_text(html, encoding="utf-8")
@@ -219,7 +239,7 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
     for name, t in sorted(per.items()):
         pi = t.protocols[0]
         tables.append({"name": name, "paper": pi.paper, "approximate": pi.approximate, "n_items": len(pi.items),
-                       **table_view(t, lambda m: mhref(m))})
+                       **table_view(t, lambda m: mhref(m), stand_ins)})
     figs = []
     if figures:
         try:

@@ -88,7 +88,7 @@ def _sort_value(v: float | None) -> str:
     return "" if v is None else (repr(v) if math.isfinite(v) else ("Infinity" if v > 0 else "-Infinity"))
 
 
-def table_view(t: Table, method_href: Callable[[str], str]) -> dict:
+def table_view(t: Table, method_href: Callable[[str], str], stand_ins: Iterable[str] = ()) -> dict:
     """A protocol table for the template: headers with arrows, cells (text, sort key, best), n, missing."""
     texts = cell_texts(t)
     best = [t.best(j) for j in range(len(t.columns))]
@@ -99,7 +99,7 @@ def table_view(t: Table, method_href: Callable[[str], str]) -> dict:
             s = t.cells.get((m, j))
             cells.append({"text": texts[(m, j)], "best": m in best[j], "sort": _sort_value(s.mean if s else None)})
         tm = t.times.get(m)
-        rows.append({"method": m, "href": method_href(m), "cells": cells,
+        rows.append({"method": m, "href": method_href(m), "cells": cells, "stand_in": m in set(stand_ins),
                      "time": "—" if tm is None else f"{tm:.3g}", "time_sort": _sort_value(tm)})
     return {"caption": caption(t), "headers": [t.header(j) for j in range(len(t.columns))],
             "directions": [c.higher_is_better for c in t.columns], "rows": rows,

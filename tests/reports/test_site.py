@@ -160,3 +160,19 @@ def test_cli_report_prints_index_and_a_line_per_item(tmp_path, capsys):
     assert "--size" in capsys.readouterr().err
     assert main(["report", str(run), "--align-protocol", "nope"]) == 2
     assert "the run has onet" in capsys.readouterr().err
+
+
+def test_stand_ins_are_marked(tmp_path):
+    run = tmp_path / "run"
+    for mid, label in (("metta-views-degraded", "mvd"), ("hull1v", "hull")):
+        Record(key="k", status="ok", method={"id": mid, "label": label, "version": "1"}, item={"id": "a"},
+               protocol={"name": "onet", "version": 1}, metrics={"chamfer_l1": 0.1}).save(run)
+    out = tmp_path / "report"
+    build_site(load_run(run), out, renders=False, viewer=False, figures=False)
+    index = (out / "index.html").read_text()
+    rows = re.findall(r'<tr><td><a href="methods/[^"]+" class="method">([^<]+)</a>(.*?)</td>', index)
+    assert rows == [("hull", ""), ("mvd", ' <span class="standin" title="parts of the published method are replaced">'
+                                          'stand-in</span>')]
+    page = (out / "methods" / page_name("mvd")).read_text()
+    assert "<dt>stand-in</dt>" in page and "<dd>metta-views-degraded</dd>" in page
+    assert "<dt>stand-in</dt>" not in (out / "methods" / page_name("hull")).read_text()
