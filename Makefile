@@ -2,8 +2,9 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
-# Debian packages: LLVM 19 for mitsuba's llvm_ad_rgb, OSMesa/EGL for pyrender, libusb for open3d.
-APT_PACKAGES := libllvm19 libosmesa6 libusb-1.0-0 libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0
+# Debian packages: LLVM 19 for mitsuba's llvm_ad_rgb, OSMesa/EGL for pyrender, libusb for open3d,
+# chromium + its driver for the browser tests of the report and the app.
+APT_PACKAGES := libllvm19 libosmesa6 libusb-1.0-0 libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 chromium chromium-driver
 
 .PHONY: setup test bench bench-metta clean train-base
 
@@ -22,9 +23,14 @@ setup:
 test:
 	$(PY) -m pytest
 
+# The default set x 4 methods x 3 protocols, then MeTTA on a stated 2-item subset, then the report.
 bench:
 	$(VENV)/bin/svrbench run bench/configs/default.toml
 	$(VENV)/bin/svrbench table runs/default
+	$(VENV)/bin/svrbench run bench/configs/bench_metta.toml
+	$(VENV)/bin/svrbench table runs/bench_metta
+	$(VENV)/bin/svrbench report runs/default
+	$(VENV)/bin/svrbench report runs/bench_metta
 
 # MeTTA (CPU preset) on a stated 3-item subset, beside its hull1v initialisation.
 bench-metta:
