@@ -3,11 +3,13 @@ items x 3 methods through ``svrbench run``'s runner, with 1 and 2 local pool wor
 and with the shared GT work off (``SVRBENCH_GT_CACHE=0``) and on (cold and warm disk cache).
 
     python bench/perf/scaleout.py --items 200 [--protocol one2345_approx] [--modes pool1,pool2,ray2,nogt2,warm2]
+        [--overhead 200]
 
 Items are deformed icospheres (random per item, seeded); the three "methods" are precomputed meshes
 derived from each GT (noisy; rescaled, yawed and noisy; coarser and smoothed), so every cell needs the
 protocol's alignment. Each mode runs in a fresh run folder and (except ``warm``) a fresh cache root.
-Prints one Markdown row per mode (wall, cells/s, items/s) and the ratios, and writes
+Prints one Markdown row per mode (wall, cells/s, items/s), the ratios and the executors' own cost per
+no-op task (pool and Ray), and writes
 ``bench/perf/results/scaleout.md``. Records of every mode are compared (timings aside): they must be equal.
 """
 
@@ -109,6 +111,31 @@ def run_mode(root: Path, work: Path, mode: str, protocol: str, cache: Path) -> d
             "cells": sum(s.counts.values()), "counts": s.counts, "stage_s": s.stage_s, "out": out}
 
 
+def overhead(n: int = 200, workers: int = 2) -> dict:
+    """Seconds per no-op task through the pool and through Ray (cluster already started), and Ray's
+    cluster start: the executors' own cost per task, which the evaluation timings above cannot resolve."""
+    from svrbench.bench.harness.pool import WorkerPool
+    from svrbench.bench.harness.rayexec import RayExecutor
+
+    res = {}
+    for name, ex in (("pool", WorkerPool(workers)), ("ray", RayExecutor(workers))):
+        if name == "ray":
+            import ray
+
+            t = time.perf_counter()
+            ray.init(num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1", logging_level="ERROR",
+                     log_to_driver=False)
+            res["ray_init_s"] = time.perf_counter() - t
+            list(ex.run(abs, range(workers * 2), lambda t: 60.0))  # start its workers
+        t = time.perf_counter()
+        out = list(ex.run(abs, range(n), lambda t: 60.0))  # a builtin: importable by every worker
+        assert all(o.status == "done" for o in out)
+        res[f"{name}_s_per_task"] = (time.perf_counter() - t) / n
+        if name == "ray":
+            ray.shutdown()
+    return res
+
+
 def comparable(out: Path) -> dict:
     res = {}
     for p in sorted((out / "records").rglob("record.json")):
@@ -126,6 +153,7 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="pool1,pool2,ray2,nogt2,warm2")
     ap.add_argument("--subdiv", type=int, default=4, help="GT icosphere subdivisions (4: 2562 vertices)")
     ap.add_argument("--keep", help="keep the generated meshes and runs in this folder")
+    ap.add_argument("--overhead", type=int, default=200, help="no-op tasks per executor for the per-task cost (0: skip)")
     a = ap.parse_args(argv)
     os.environ.setdefault("SVRBENCH_MITSUBA_VARIANT", "scalar_rgb")  # geometry only: no renderer probe
     work = Path(a.keep or tempfile.mkdtemp(prefix="svrbench-scaleout-"))
@@ -166,6 +194,12 @@ def main(argv=None) -> int:
     if "warm2" in by and "nogt2" in by:
         lines.append(f"- shared GT work, warm disk cache vs off, 2 workers: "
                      f"{by['nogt2']['wall_s'] / by['warm2']['wall_s']:.2f}x")
+    if a.overhead:
+        o = overhead(a.overhead)
+        lines.append(f"- executor cost per no-op task ({a.overhead} tasks, 2 workers): pool "
+                     f"{o['pool_s_per_task'] * 1000:.1f} ms, Ray {o['ray_s_per_task'] * 1000:.1f} ms "
+                     f"(Ray's overhead {(o['ray_s_per_task'] - o['pool_s_per_task']) * 1000:.1f} ms per task; "
+                     f"cluster start {o['ray_init_s']:.1f} s)")
     lines.append(f"- load average now: {open('/proc/loadavg').read().split()[:3]}")
     text = "\n".join(lines) + "\n"
     print(text)
