@@ -60,19 +60,11 @@ class RunMeshes:
             return
         try:
             from svrbench.bench.harness.config import parse_config
-            from svrbench.datasets.registry import load_dataset
 
             src = Path(self.info.config_path or "config.toml")
             base = src.parent if src.is_absolute() or src.exists() else self.run_dir.parent
             cfg = parse_config(dict(self.info.config), str(src), base)
-            ds = cfg.dataset
-            opts = dict(ds.options)
-            if ds.path:
-                opts["root"] = ds.path
-            if ds.frame:
-                opts["frame"] = ds.frame
-            opts.setdefault("seed", ds.seed)
-            self._dataset = load_dataset(ds.name, **opts)
+            self._dataset = cfg.dataset.load()
             self._items = {it.id: it for it in self._dataset.items()}
         except (SvrbenchError, OSError, ValueError, KeyError, TypeError) as e:
             self.dataset_error = f"dataset could not be reopened from run.json: {e}"

@@ -61,6 +61,18 @@ class DatasetSpec:
     seed: int = 0
     options: Mapping[str, Any] = field(default_factory=dict)
 
+    def load(self):
+        """The dataset this table names: ``load_dataset(name, root=path, frame=frame, seed=seed, **options)``."""
+        from svrbench.datasets.registry import load_dataset
+
+        opts = dict(self.options)
+        if self.path:
+            opts["root"] = self.path
+        if self.frame:
+            opts["frame"] = self.frame
+        opts.setdefault("seed", self.seed)
+        return load_dataset(self.name, **opts)
+
 
 @dataclass(frozen=True)
 class RunConfig:

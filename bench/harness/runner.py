@@ -60,8 +60,6 @@ class RunSummary:
 class Runner:
     def __init__(self, config: RunConfig, executor: Executor | None = None, progress: bool = True, force: bool = False,
                  retry_failed: bool = False, check_methods: bool = True):
-        from svrbench.datasets.registry import load_dataset
-
         from svrbench.bench.eval.protocol import load_protocol
         from svrbench.bench.harness.pool import WorkerPool
 
@@ -72,13 +70,7 @@ class Runner:
         self.force, self.retry_failed = force, retry_failed
         t = time.perf_counter()
         ds = config.dataset
-        opts = dict(ds.options)
-        if ds.path:
-            opts["root"] = ds.path
-        if ds.frame:
-            opts["frame"] = ds.frame
-        opts.setdefault("seed", ds.seed)
-        self.dataset = load_dataset(ds.name, **opts)
+        self.dataset = ds.load()
         items = list(self.dataset.items())
         self.items = items[: ds.limit] if ds.limit else items
         self.dataset_s = time.perf_counter() - t
