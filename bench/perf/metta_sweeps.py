@@ -12,6 +12,8 @@ so an interrupted sweep resumes):
   (``camera.pre_iters = 0``). (gt-perturbed at d = 0 is hull1v's mesh at the GT camera, which is what
   hull1v already starts from, so it is the ``table1`` reference run.)
 - ``iters``: error against run time: 50, 100, 200, 400 iterations at tet grids 24 and 32.
+- ``calib-lr``: does self-calibration recover the perturbation with a larger camera step? chair_00,
+  d = -10, 10, ``camera.lr_deg`` 0.3 and 1.0 (the preset's 0.1 is in ``table1``).
 - ``ood``: the out-of-distribution repair claim: base-model init, then adaptation, on GSO objects.
 
 Every job fixes the iteration count and switches the time budget off (``optim.time_budget_s = 0``)
@@ -66,6 +68,12 @@ def jobs(sweep: str) -> list[tuple[str, list[str]]]:
                 out.append(_job(f"{item}|d={d}|calib", ds, item, init="gt-perturbed", init_opts=opts))
                 out.append(_job(f"{item}|d={d}|nocalib", ds, item, init="gt-perturbed", init_opts=opts,
                                 sets=("camera.lr_deg=0.0",)))
+    elif sweep == "calib-lr":
+        for d in (-10, 10):
+            for lr in (0.3, 1.0):
+                opts = (f"d_elev={d}", f"d_azim={d}")
+                out.append(_job(f"chair_00|d={d}|lr={lr}", "synthetic", "chair_00", init="gt-perturbed",
+                                init_opts=opts, sets=(f"camera.lr_deg={lr}",)))
     elif sweep == "init":
         for ds, item in INIT_ITEMS:
             for init in ("ellipsoid", "hull1v", "occnet-procedural-ours"):
@@ -83,7 +91,7 @@ def jobs(sweep: str) -> list[tuple[str, list[str]]]:
             for variant in ("metta-noprior", VARIANT):
                 out.append(_job(f"{item}|{variant}", "gso", item, variant=variant, init="occnet-procedural-ours"))
     else:
-        raise SystemExit(f"unknown sweep {sweep!r}: table1, init, iters, ood")
+        raise SystemExit(f"unknown sweep {sweep!r}: table1, calib-lr, init, iters, ood")
     return out
 
 

@@ -61,6 +61,18 @@ def table1(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def calib_lr(rows: list[dict]) -> str:
+    lines = ["| item | d (deg) | camera lr (deg/step) | view error init -> final (deg) | F@0.05 vs GT |", "|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: r["tag"]):
+        if r.get("status") != "ok":
+            lines.append(f"| {r['tag']} | | | failed: {r.get('reason', '')[:60]} | |")
+            continue
+        item, d, lr = r["tag"].split("|")
+        lines.append(f"| {item} | {d[2:]} | {lr[3:]} | {_init_view_err(r):.1f} -> {_view_err(r):.1f} "
+                     f"| {r['adapted_scores']['f005']:.1f} |")
+    return "\n".join(lines)
+
+
 def init(rows: list[dict]) -> str:
     lines = ["| item | init | radius pre-opt | F@0.05 init -> adapted | Chamfer-L1 init -> adapted | view error "
              "(deg) | s |", "|---|---|---|---|---|---|---|"]
@@ -109,4 +121,4 @@ def ood(rows: list[dict]) -> str:
 
 
 def summarise(sweep: str, path: Path) -> str:
-    return {"table1": table1, "init": init, "iters": iters, "ood": ood}[sweep](_rows(path))
+    return {"table1": table1, "calib-lr": calib_lr, "init": init, "iters": iters, "ood": ood}[sweep](_rows(path))
