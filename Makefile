@@ -23,7 +23,7 @@ setup:
 test:
 	$(PY) -m pytest
 
-# The default set x 4 methods x 3 protocols, then MeTTA on a stated 2-item subset, then the report.
+# The default set x 4 methods x 3 protocols, then MeTTA on a stated 1-item subset, then the reports.
 bench:
 	$(VENV)/bin/svrbench run bench/configs/default.toml
 	$(VENV)/bin/svrbench table runs/default
