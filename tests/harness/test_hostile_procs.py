@@ -57,11 +57,14 @@ def test_external_timeout_kills_a_setsid_grandchild(tmp_path):
         pytest.fail(f"grandchild {pid} survived the timeout")
 
 
-def test_executor_timeout_kills_setsid_grandchildren(tmp_path):
+@pytest.mark.parametrize("executor", ["process", "pool"])
+def test_executor_timeout_kills_setsid_grandchildren(tmp_path, executor):
     from svrbench.bench.harness.executors import LocalProcessExecutor
+    from svrbench.bench.harness.pool import WorkerPool
 
+    make = {"process": LocalProcessExecutor, "pool": WorkerPool}[executor]
     pidfile = str(tmp_path / "gc.pid")
-    out = list(LocalProcessExecutor(workers=1, poll_s=0.02).run(_setsid_grandchild, [pidfile], lambda t: 3.0))
+    out = list(make(workers=1, poll_s=0.02).run(_setsid_grandchild, [pidfile], lambda t: 3.0))
     assert out[0].status == "timeout"
     pid = int(Path(pidfile).read_text())
     if not wait_dead(pid, 5.0):

@@ -99,22 +99,6 @@ def test_what_a_task_leaves_running_is_killed_before_the_next(tmp_path):
             pytest.fail(f"{p} outlived its task")
 
 
-def _setsid_grandchild(pidfile: str) -> None:
-    subprocess.Popen([sys.executable, "-c", "import os, time; os.setsid(); "
-                      f"open({pidfile!r}, 'w').write(str(os.getpid())); time.sleep(60)"])
-    time.sleep(60)
-
-
-def test_pool_timeout_kills_setsid_grandchildren(tmp_path):
-    pidfile = str(tmp_path / "gc.pid")
-    out = list(WorkerPool(workers=1, poll_s=0.02).run(_setsid_grandchild, [pidfile], lambda t: 3.0))
-    assert out[0].status == "timeout"
-    pid = int(Path(pidfile).read_text())
-    if not wait_dead(pid, 5.0):
-        os.kill(pid, 9)
-        pytest.fail(f"grandchild {pid} survived the task's timeout")
-
-
 def test_closing_the_run_early_kills_busy_workers():
     gen = WorkerPool(workers=2, poll_s=0.01).run(_job, ["a", "hang", "hang"], lambda t: 60.0)
     first = next(gen)
