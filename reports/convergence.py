@@ -40,10 +40,11 @@ def sample_sweep(pred_v, pred_f, gt_v, gt_f, counts=COUNTS, seeds: int = SEEDS, 
     from svrbench.metrics.chamfer import chamfer_l1, fscore, nn_distances
     from svrbench.metrics.sampling import sample_surface
 
+    from svrbench.bench.core.similarity import bbox_fit
+
     gt_v = np.asarray(gt_v, float)
-    lo, hi = gt_v.min(0), gt_v.max(0)
-    c, s = 0.5 * (lo + hi), 1.0 / max(float((hi - lo).max()), 1e-12)
-    gv, pv = (gt_v - c) * s, (np.asarray(pred_v, float) - c) * s
+    norm = bbox_fit(gt_v.min(0), gt_v.max(0))
+    gv, pv = norm.apply(gt_v), norm.apply(pred_v)
     out = []
     for n in counts:
         cds, fs, ts = [], [], []
