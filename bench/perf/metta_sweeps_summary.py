@@ -17,15 +17,17 @@ def _wrap(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
 
-def _view_err(r: dict) -> float:
+def _angle_err(cam: dict, gt: dict) -> float:
     """Angular viewpoint error (degrees): elevation and azimuth differences, combined as a 2-norm."""
-    c, g = r["camera"], r["gt_camera"]
-    return (( c["elevation"] - g["elevation"]) ** 2 + _wrap(c["azimuth"] - g["azimuth"]) ** 2) ** 0.5
+    return ((cam["elevation"] - gt["elevation"]) ** 2 + _wrap(cam["azimuth"] - gt["azimuth"]) ** 2) ** 0.5
+
+
+def _view_err(r: dict) -> float:
+    return _angle_err(r["camera"], r["gt_camera"])
 
 
 def _init_view_err(r: dict) -> float:
-    c, g = r["init_camera"], r["gt_camera"]
-    return ((c["elevation"] - g["elevation"]) ** 2 + _wrap(c["azimuth"] - g["azimuth"]) ** 2) ** 0.5
+    return _angle_err(r["init_camera"], r["gt_camera"])
 
 
 def _mean(xs):
