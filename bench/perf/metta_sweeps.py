@@ -14,7 +14,7 @@ so an interrupted sweep resumes):
 - ``iters``: error against run time: 50, 100, 200, 400 iterations at tet grids 24 and 32.
 - ``calib-lr``: does self-calibration recover the perturbation with a larger camera step? chair_00,
   d = -10, 10, ``camera.lr_deg`` 0.3 and 1.0 (the preset's 0.1 is in ``table1``).
-- ``ood``: the out-of-distribution repair claim: base-model init, then adaptation, on GSO objects.
+(The out-of-distribution repair on the GSO objects runs through the harness: ``bench/configs/metta_gso.toml``.)
 
 Every job fixes the iteration count and switches the time budget off (``optim.time_budget_s = 0``)
 so the result does not depend on how loaded the machine is; wall time is recorded per row.
@@ -38,9 +38,6 @@ VARIANT = "metta-views-degraded"
 T1_ITEMS = [("synthetic", "chair_00"), ("gso", "My_First_Rolling_Lion")]
 INIT_ITEMS = [("synthetic", "chair_00"), ("gso", "Cole_Hardware_Mug_Classic_Blue")]
 ITER_ITEM = ("synthetic", "table_00")
-OOD_ITEMS = ["Air_Hogs_Wind_Flyers_Set_Airplane_Red", "Chelsea_lo_fl_rdheel_zAQrnhlEfw8",
-             "Cole_Hardware_Mug_Classic_Blue", "HyperX_Cloud_II_Headset_Red", "My_First_Rolling_Lion",
-             "Threshold_Porcelain_Teapot_White", "Weisshai_Great_White_Shark", "SHAPE_SORTER"]
 PERTURBATIONS = (-15, -10, -5, 5, 10, 15)
 NO_BUDGET = ["--set", "optim.time_budget_s=0"]
 
@@ -86,12 +83,8 @@ def jobs(sweep: str) -> list[tuple[str, list[str]]]:
             for n in (50, 100, 200, 400):
                 out.append(_job(f"{item}|grid={res}|iters={n}", ds, item, sets=(f"grid.resolution={res}",),
                                 iterations=n))
-    elif sweep == "ood":
-        for item in OOD_ITEMS:
-            for variant in ("metta-noprior", VARIANT):
-                out.append(_job(f"{item}|{variant}", "gso", item, variant=variant, init="occnet-procedural-ours"))
     else:
-        raise SystemExit(f"unknown sweep {sweep!r}: table1, calib-lr, init, iters, ood")
+        raise SystemExit(f"unknown sweep {sweep!r}: table1, calib-lr, init, iters")
     return out
 
 
@@ -121,7 +114,7 @@ def run(sweep: str, out: Path, parallel: int, threads: int) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("sweep", help="table1 | init | iters | ood | summarise")
+    ap.add_argument("sweep", help="table1 | calib-lr | init | iters | summarise")
     ap.add_argument("what", nargs="?", help="for summarise: the sweep")
     ap.add_argument("-j", "--parallel", type=int, default=1)
     ap.add_argument("--threads", type=int, default=1)

@@ -103,24 +103,5 @@ def iters(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def ood(rows: list[dict]) -> str:
-    lines = ["| object | variant | F@0.05 init -> adapted | Chamfer-L1 init -> adapted | s | peak RSS MB |",
-             "|---|---|---|---|---|---|"]
-    wins = {}
-    for r in sorted(rows, key=lambda r: r["tag"]):
-        if r.get("status") != "ok":
-            lines.append(f"| {r['item']} | {r['variant']} | failed: {r.get('reason', '')[:60]} | | | |")
-            continue
-        a, b = r["init_scores"], r["adapted_scores"]
-        w = wins.setdefault(r["variant"], [0, 0])
-        w[0] += b["f005"] > a["f005"]
-        w[1] += 1
-        lines.append(f"| {r['item']} | {r['variant']} | {a['f005']:.1f} -> {b['f005']:.1f} "
-                     f"| {a['chamfer_l1']:.4f} -> {b['chamfer_l1']:.4f} | {r['total_s']:.0f} | {r['peak_rss_mb']:.0f} |")
-    lines.append("")
-    lines += [f"- {v}: adapted beats init (F@0.05) on {w[0]}/{w[1]} objects" for v, w in sorted(wins.items())]
-    return "\n".join(lines)
-
-
 def summarise(sweep: str, path: Path) -> str:
-    return {"table1": table1, "calib-lr": calib_lr, "init": init, "iters": iters, "ood": ood}[sweep](_rows(path))
+    return {"table1": table1, "calib-lr": calib_lr, "init": init, "iters": iters}[sweep](_rows(path))
