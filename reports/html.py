@@ -114,10 +114,9 @@ def report_context(run: Run, main: Table, per_protocol: Mapping[str, Table]) -> 
                          "n_items": len(pinfo.items), "methods": list(pinfo.methods), "table": _table_view(t),
                          "plot_metric": plot[0] if plot else None, "svg": plot[1] if plot else None,
                          "per_item": _items_view(run, t)})
-    return {"title": f"svrbench report — {run.run_dir.name}", "facts": facts,
+    return {"title": f"svrbench report — {run.name}", "facts": facts,
             "attribution": attribution, "main": _table_view(main), "sections": sections,
-            "corrupt": [{"path": str(c.path.relative_to(run.run_dir)) if c.path.is_relative_to(run.run_dir)
-                         else str(c.path), "reason": c.reason} for c in run.corrupt],
+            "corrupt": [{"path": run.relative(c.path), "reason": c.reason} for c in run.corrupt],
             "warnings": list(run.warnings), "n_records": len(run.records)}
 
 

@@ -1,5 +1,7 @@
 """Reading a run directory for tables: every ``record.json`` through the harness's one record schema
-(:class:`svrbench.bench.harness.records.Record`), flattened into :class:`Row` values.
+(:class:`svrbench.bench.harness.records.Record`), flattened into :class:`Row` values. A run folder is a
+path or an fsspec URL (read through :mod:`svrbench.bench.harness.store`; a URL run's row and corrupt
+paths are then URL strings).
 
 Unreadable or malformed record files never stop a report: each becomes a :class:`Corrupt` entry
 (path + reason) and is counted. Metric dicts keyed by threshold (``{"fscore": {"0.05": 80.0}}``)
@@ -31,7 +33,7 @@ class TracePoint:
 class Row:
     """One (method, item, protocol) result for tables. ``metrics`` is flat (``"fscore@0.05"``); None = null."""
 
-    path: Path
+    path: Path | str  # a URL string for a URL run
     method: str
     item: str
     protocol: str
@@ -65,7 +67,7 @@ class Row:
 class Corrupt:
     """A record file that could not be used, and why."""
 
-    path: Path
+    path: Path | str
     reason: str
 
 
@@ -73,11 +75,23 @@ class Corrupt:
 class Run:
     """A run directory read back: usable records, corrupt files, ``run.json`` and warnings."""
 
-    run_dir: Path
+    run_dir: Path | str  # a URL string for a URL run
     records: tuple[Row, ...]
     corrupt: tuple[Corrupt, ...] = ()
     info: RunInfo | None = None
     warnings: tuple[str, ...] = ()
+
+    @property
+    def name(self) -> str:
+        """The run folder's last name (of a path or a URL)."""
+        return self.run_dir.name if isinstance(self.run_dir, Path) else self.run_dir.rstrip("/").rsplit("/", 1)[-1]
+
+    def relative(self, path: Path | str) -> str:
+        """``path`` relative to the run folder when under it, else as it is."""
+        if isinstance(path, Path) and isinstance(self.run_dir, Path):
+            return str(path.relative_to(self.run_dir)) if path.is_relative_to(self.run_dir) else str(path)
+        base = str(self.run_dir).rstrip("/") + "/"
+        return str(path)[len(base):] if str(path).startswith(base) else str(path)
 
     @property
     def protocols(self) -> tuple[str, ...]:
@@ -154,17 +168,18 @@ def parse_record(data: object, path: Path) -> Row:
     )
 
 
-def iter_records(run_dir: str | Path) -> Iterator[Row | Corrupt]:
-    """Every ``record.json`` under ``RUN_DIR/records`` in sorted path order, parsed or :class:`Corrupt`."""
-    root = Path(run_dir) / "records"
-    if not root.is_dir():
-        return
-    for path in sorted(root.rglob("record.json")):
-        if not path.is_file():  # a FIFO there would block the read, a folder cannot be one
+def iter_records(run_dir) -> Iterator[Row | Corrupt]:
+    """Every ``record.json`` under ``RUN_DIR/records`` in sorted path order, parsed or :class:`Corrupt`
+    (``run_dir``: a path, a URL or a store)."""
+    from svrbench.bench.harness.store import open_store
+
+    store = open_store(run_dir, "RUN_DIR")
+    for path in store.find("records", "record.json"):
+        if not store.is_file(path):  # a FIFO there would block the read, a folder cannot be one
             yield Corrupt(path, "not a regular file")
             continue
         try:
-            text = path.read_text(encoding="utf-8")
+            text = store.read_text(path)
             yield parse_record(json.loads(text), path)
         except OSError as e:
             yield Corrupt(path, f"unreadable: {e.strerror or e}")
@@ -175,12 +190,16 @@ def iter_records(run_dir: str | Path) -> Iterator[Row | Corrupt]:
 
 
 def load_run(run_dir: str | Path) -> Run:
-    """Read a run directory. Raises InputError naming the directory when it holds no usable record."""
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
+    """Read a run directory (a path, or an fsspec URL). Raises InputError naming the directory when it
+    holds no usable record."""
+    from svrbench.bench.harness.store import open_store, parse_out
+
+    run_dir = parse_out(run_dir, "RUN_DIR") if isinstance(run_dir, str) else Path(run_dir)
+    store = open_store(run_dir, "RUN_DIR")
+    if not store.exists():
         raise InputError(run_dir, "no such run directory")
     records, corrupt, warnings, seen = [], [], [], {}
-    for r in iter_records(run_dir):
+    for r in iter_records(store):
         if isinstance(r, Corrupt):
             corrupt.append(r)
         elif (key := (r.method, r.item, r.protocol)) in seen:  # two files claim one cell: neither is averaged twice
@@ -192,10 +211,10 @@ def load_run(run_dir: str | Path) -> Run:
         extra = f" ({len(corrupt)} record file(s) unreadable)" if corrupt else ""
         raise InputError(run_dir, f"no readable records under records/*/*/*/record.json{extra}")
     info: RunInfo | None = None
-    run_json = run_dir / "run.json"
-    if run_json.exists():
+    run_json = store.file("run.json")
+    if run_json.exists() if isinstance(run_json, Path) else store.is_file(run_json):
         try:
-            info = RunInfo.from_json(json.loads(run_json.read_text(encoding="utf-8")))
+            info = RunInfo.from_json(json.loads(store.read_text(run_json)))
         except (OSError, ValueError, TypeError) as e:
             warnings.append(f"run.json unreadable ({e}); ignored")
     return Run(run_dir, tuple(records), tuple(corrupt), info, tuple(warnings))

@@ -10,7 +10,6 @@ draws it. Only finite values with a positive time enter (log axes); what is left
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from statistics import median
@@ -60,12 +59,14 @@ def pareto_front(medians: dict[str, tuple[float, float]], higher_is_better: bool
 
 def _method_ids(rows: list[Row]) -> dict[str, str]:
     """label -> the method id in its records (one record read per label)."""
+    from svrbench.bench.harness.store import read_json_at
+
     out = {}
     for r in rows:
         if r.method in out:
             continue
         try:
-            out[r.method] = str(json.loads(r.path.read_text(encoding="utf-8"))["method"]["id"])
+            out[r.method] = str(read_json_at(r.path)["method"]["id"])  # a path, or a URL run's record
         except (OSError, ValueError, KeyError, TypeError):
             out[r.method] = r.method
     return out

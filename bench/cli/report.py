@@ -41,6 +41,11 @@ def run(args: argparse.Namespace) -> int:
         from svrbench.bench.render.rigs import rig_spec
 
         rig_spec(args.rig)  # unknown rig: InputError naming the known ones
+    from svrbench.bench.harness.store import is_url
+
+    if is_url(args.run_dir):
+        raise InputError(args.run_dir, "svrbench report reads a local run folder (records, meshes, work files); "
+                                       "for a URL run use svrbench table URL --out DIR, or copy the run here")
     run_data = load_run(args.run_dir)
     if args.align_protocol is not None and args.align_protocol not in run_data.protocols:
         raise InputError("--align-protocol", f"no records under {args.align_protocol!r}; the run has "

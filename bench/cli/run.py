@@ -7,7 +7,7 @@ from svrbench.bench.cli._guard import one_line_errors
 
 def add_arguments(p) -> None:
     p.add_argument("config", help="run config (TOML)")
-    p.add_argument("--out", help="run directory (overrides [run].out)")
+    p.add_argument("--out", help="run directory or fsspec URL (overrides [run].out)")
     p.add_argument("--workers", type=int, help="parallel tasks (overrides [run].workers)")
     p.add_argument("--force", action="store_true", help="recompute every record")
     p.add_argument("--retry-failed", action="store_true", help="recompute records whose status is not ok")
@@ -22,14 +22,15 @@ def add_arguments(p) -> None:
 @one_line_errors()  # numpy warnings and OSErrors keep the one-line error promise
 def run(args) -> int:
     from dataclasses import replace
-    from pathlib import Path
 
     from svrbench.bench.harness.config import load_config
     from svrbench.bench.harness.runner import Runner
 
     cfg = load_config(args.config)
     if args.out:
-        cfg = replace(cfg, out=Path(args.out))
+        from svrbench.bench.harness.store import parse_out
+
+        cfg = replace(cfg, out=parse_out(args.out, "--out"))  # a path, or an fsspec URL
     if args.workers is not None:
         from svrbench.bench.core.errors import InputError
         from svrbench.bench.harness.config import MAX_WORKERS

@@ -22,7 +22,7 @@ FORMATS = ("csv", "md", "tex", "html")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (holds records/ and run.json)")
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (holds records/ and run.json), or its fsspec URL")
     parser.add_argument("--out", metavar="DIR", default=None, help="output folder (default RUN_DIR/tables)")
     parser.add_argument("--format", default=",".join(FORMATS),
                         help=f"comma-separated subset of {','.join(FORMATS)} (default all)")
@@ -40,6 +40,17 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name)
 
 
+def _out_dir(args: argparse.Namespace) -> Path:
+    """``--out``, else ``RUN_DIR/tables``; a URL RUN_DIR (records read from an fsspec URL) needs ``--out``."""
+    from svrbench.bench.harness.store import is_url
+
+    if args.out:
+        return Path(args.out)
+    if is_url(args.run_dir):
+        raise InputError("--out", f"RUN_DIR {args.run_dir} is a URL: give --out DIR, a local folder for the tables")
+    return Path(args.run_dir) / "tables"
+
+
 def _curves(args: argparse.Namespace) -> int:
     import io
     import math
@@ -53,7 +64,7 @@ def _curves(args: argparse.Namespace) -> int:
     if any(not (math.isfinite(t) and t > 0) for t in ts):
         raise InputError("--fscore-curve", "thresholds must be positive finite numbers")
     curves = build_curves(load_run(args.run_dir), ts)
-    out = Path(args.out) if args.out else Path(args.run_dir) / "tables"
+    out = _out_dir(args)
     buf = io.StringIO()
     w = SafeCsvWriter(buf)
     for row in curves_csv_rows(curves):
@@ -104,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
             avail = sorted({k.split("@", 1)[0] for k in have})
             raise InputError("--metrics", f"no record carries {', '.join(unknown)}; available: {', '.join(avail)}")
     main, per = build_tables(run_data, metrics, resamples=resamples)
-    out = Path(args.out) if args.out else Path(args.run_dir) / "tables"
+    out = _out_dir(args)
     try:
         out.mkdir(parents=True, exist_ok=True)
         writers = {"csv": to_csv, "md": to_markdown, "tex": to_latex}

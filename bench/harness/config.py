@@ -2,7 +2,7 @@
 
 ```toml
 [run]
-out = "runs/demo"        # relative to the working directory
+out = "runs/demo"        # relative to the working directory, or an fsspec URL (harness.store)
 seed = 0
 workers = 2              # parallel (method, item) tasks, 1..256
 timeout_s = 600          # per-item default (s), finite, > 0 and <= 7 days; a method may set its own
@@ -76,7 +76,7 @@ class DatasetSpec:
 
 @dataclass(frozen=True)
 class RunConfig:
-    out: Path
+    out: Path | str  # a run folder, or an fsspec URL string (svrbench.bench.harness.store.parse_out)
     seed: int
     workers: int
     timeout_s: float
@@ -178,6 +178,9 @@ def parse_config(data: Mapping[str, Any], source: str, base_dir: Path) -> RunCon
             _in_range(run[k], f"run.{k}", f"{w}: run.{k}")
     if "out" in run and not run["out"].strip():
         raise InputError(f"{w}: run.out", "must be a non-empty path")
+    from svrbench.bench.harness.store import parse_out
+
+    out = parse_out(run.get("out", "runs/" + Path(source).stem), f"{w}: run.out")  # a Path, or a checked URL
     ds = data.get("dataset")
     if ds is None:
         raise InputError(w, "missing [dataset] table")
@@ -208,7 +211,7 @@ def parse_config(data: Mapping[str, Any], source: str, base_dir: Path) -> RunCon
     if workers < 1:
         raise InputError(f"{w}: run.workers", "must be >= 1")
     return RunConfig(
-        out=Path(run.get("out", "runs/" + Path(source).stem)), seed=int(run.get("seed", 0)), workers=workers,
+        out=out, seed=int(run.get("seed", 0)), workers=workers,
         timeout_s=default_timeout,
         dataset=DatasetSpec(ds["name"], path, ds.get("frame"), int(ds.get("limit", 0)), int(ds.get("seed", 0)),
                             dict(ds.get("options", {}))),

@@ -3,7 +3,9 @@
 Layout under a run directory: ``records/<method>/<protocol>/<item>/record.json`` (:class:`Record`),
 ``work/<method>/<item>/reconstruction.json`` (:class:`ReconstructionInfo`), ``run.json``
 (:class:`RunInfo`), ``logs/<method>/<item>.log``; every name escaped and confined by
-``harness.paths.run_path``. Writers and readers (the runner, ``svrbench
+``harness.paths.run_path``. Records and run.json go through the run folder's store
+(:mod:`svrbench.bench.harness.store`): a local folder, or an fsspec URL (``out`` is then a URL string and
+a record's location a URL). Writers and readers (the runner, ``svrbench
 reconstruct``, the report, the tests) go through these classes only; ``from_json`` refuses another
 schema version and malformed content with a ValueError naming the key.
 """
@@ -15,18 +17,19 @@ from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-from svrbench.bench.core.jsonio import jsonable, read_json, write_json_atomic
+from svrbench.bench.core.jsonio import jsonable, write_json_atomic
 from svrbench.bench.core.provenance import package_versions, provenance
 
 STATUSES = ("ok", "failed", "timeout", "skipped")
 
 
-def record_path(out: Path, method: str, protocol: str, item: str) -> Path:
+def record_path(out, method: str, protocol: str, item: str) -> Path | str:
     """``out/records/<method>/<protocol>/<item>/record.json``, each name escaped by
-    :func:`svrbench.bench.harness.paths.safe_name` and the path checked to lie inside ``out``."""
-    from svrbench.bench.harness.paths import run_path
+    :func:`svrbench.bench.harness.paths.safe_name` and the path checked to lie inside ``out``
+    (a path, a URL or a store: :func:`svrbench.bench.harness.store.open_store`; a URL gives a URL)."""
+    from svrbench.bench.harness.store import open_store
 
-    return run_path(out, "records", method, protocol, item, filename="record.json")
+    return open_store(out).record(method, protocol, item)
 
 
 def _mapping(d: Mapping, key: str, required: bool = False) -> dict:
@@ -49,12 +52,12 @@ class _SchemaFile:
     """Shared by the result-file classes: ``load`` through the class's own ``from_json``."""
 
     @classmethod
-    def load(cls, path: Path):
-        """The parsed file; None when missing, unreadable, not a regular file (a FIFO is never opened) or
-        of another schema (it is then recomputed)."""
-        if not Path(path).is_file():
-            return None
-        data = read_json(path)
+    def load(cls, path: Path | str):
+        """The parsed file (a path, or a URL); None when missing, unreadable, not a regular file (a FIFO is
+        never opened) or of another schema (it is then recomputed)."""
+        from svrbench.bench.harness.store import read_json_at
+
+        data = read_json_at(path)
         try:
             return None if data is None else cls.from_json(data)
         except (ValueError, TypeError):
@@ -129,9 +132,12 @@ class Record(_SchemaFile):
         kw["trace"] = tuple(trace)
         return cls(**kw)
 
-    def save(self, out: Path) -> Path:
-        path = record_path(out, self.label, self.protocol["name"], self.item["id"])
-        return write_json_atomic(path, self.to_json())
+    def save(self, out) -> Path | str:
+        """Atomically to ``out`` (a run folder path, URL or store); the location written."""
+        from svrbench.bench.harness.store import open_store
+
+        store = open_store(out)
+        return store.write_json(store.record(self.label, self.protocol["name"], self.item["id"]), self.to_json())
 
 
 
@@ -230,8 +236,12 @@ class RunInfo(_SchemaFile):
         kw["methods"] = tuple(kw.get("methods", ()))
         return cls(**kw)
 
-    def save(self, run_dir: Path) -> Path:
-        return write_json_atomic(Path(run_dir) / "run.json", self.to_json())
+    def save(self, run_dir) -> Path | str:
+        """``run_dir/run.json`` atomically (a run folder path, URL or store); the location written."""
+        from svrbench.bench.harness.store import open_store
+
+        store = open_store(run_dir)
+        return store.write_json(store.file("run.json"), self.to_json())
 
 
 def finite_timings(timings: Mapping[str, Any]) -> dict[str, float]:

@@ -7,7 +7,9 @@ run resumes where it stopped. A failing, hanging or crashing item gets its statu
 and the run goes on; so does an item whose input files cannot be read (``Task.error``) and a cell
 whose record cannot be written (reported in ``RunSummary.unwritten`` and run.json). Every path
 written is built by :func:`svrbench.bench.harness.paths.run_path` (escaped names, confined to the
-run folder), and a run holds :class:`~svrbench.bench.harness.paths.RunLock` on its folder.
+run folder), and a run holds :class:`~svrbench.bench.harness.paths.RunLock` on its folder. Records
+and run.json go through the run folder's store (:mod:`svrbench.bench.harness.store`): with a URL ``out``
+each worker writes its records to the URL, the work files stay in a local staging folder.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ from svrbench.bench.core.provenance import provenance
 from svrbench.bench.harness.config import MethodSpec, RunConfig
 from svrbench.bench.harness.executors import Executor, InlineExecutor
 from svrbench.bench.harness.paths import RunLock, run_path
-from svrbench.bench.harness.records import ReconstructionInfo, Record, RunInfo, record_path
+from svrbench.bench.harness.records import ReconstructionInfo, Record, RunInfo
+from svrbench.bench.harness.store import open_store
 
 
 @dataclass(frozen=True)
@@ -64,8 +67,12 @@ class Runner:
         from svrbench.bench.harness.pool import WorkerPool
 
         self.cfg = config
-        self.out = Path(config.out)
+        self.store = open_store(config.out)  # records and run.json
+        self.out = self.store.work_dir  # work dirs, logs, renders, the lock (the run folder itself unless a URL)
         self.executor = executor or WorkerPool(config.workers)
+        if not self.store.shared and not isinstance(self.executor, InlineExecutor):
+            raise InputError("run.out", f"{self.store.url} exists in one process only, so workers cannot write "
+                                        "records there; run with --executor inline or use another URL")
         self.progress = progress
         self.force, self.retry_failed = force, retry_failed
         t = time.perf_counter()
@@ -129,7 +136,7 @@ class Runner:
                 for pn in self.protocols:
                     key = digest([m.fingerprint(), cfg_hash, ih, pn, self.protocol_hash[pn]])
                     keys[pn] = key
-                    old = Record.load(record_path(self.out, m.label, pn, item.id))
+                    old = Record.load(self.store.record(m.label, pn, item.id))
                     done = (old is not None and old.key == key and not self.force and error is None
                             and not (self.retry_failed and old.status != "ok") and TRANSIENT not in old.notes)
                     if done:
@@ -173,8 +180,8 @@ class Runner:
             for r in recs:
                 if r:
                     summary.add(r)
-                    path = record_path(self.out, r.label, r.protocol["name"], r.item["id"])
-                    if not path.is_file():
+                    path = self.store.record(r.label, r.protocol["name"], r.item["id"])
+                    if not self.store.is_file(path):
                         summary.unwritten.append(f"{path}: could not be written (see the task's log)")
                         print(f"svrbench run: warning: record {path} could not be written; that cell is not saved",
                               file=sys.stderr, flush=True)
@@ -189,7 +196,7 @@ class Runner:
 
     def _current(self, task: Task, pn: str) -> Record | None:
         """The record already written for this task and protocol, if its key is current."""
-        old = Record.load(record_path(self.out, task.method.label, pn, task.item.id))
+        old = Record.load(self.store.record(task.method.label, pn, task.item.id))
         return old if old is not None and old.key == task.keys[pn] else None
 
     def _write(self, task: Task, pn: str, status: str, method_version: str | None = None, **kw) -> Record:
@@ -204,7 +211,7 @@ class Runner:
             protocol={"name": p.name, "version": p.version, "approximate": p.approximate, "paper": p.paper},
             seed=self.cfg.seed, config_hash=self.cfg.fingerprint(), **self.provenance, **kw)
         try:
-            rec.save(self.out)
+            rec.save(self.store)
         except OSError as e:  # e.g. a folder where record.json should be: reported by the driver, run goes on
             print(f"cannot write the record of {task.method.label} {item.id} {pn}: {type(e).__name__}: {e}",
                   file=sys.stderr, flush=True)
@@ -302,7 +309,7 @@ class Runner:
                          "stage_s": summary.stage_s, "wall_s": summary.wall_s,
                          **({"unwritten": summary.unwritten} if summary.unwritten else {})},
                 seed=self.cfg.seed, started=self.started,
-                ended=time.strftime("%Y-%m-%dT%H:%M:%S%z") if finished else None).save(self.out)
+                ended=time.strftime("%Y-%m-%dT%H:%M:%S%z") if finished else None).save(self.store)
 
 
 #: Key in ``Record.notes`` of a record whose worker was killed from outside (``kill -9``, the OOM killer):
@@ -327,9 +334,11 @@ def _variant() -> str:
 
 def _portable(cfg: RunConfig) -> RunConfig:
     """``cfg`` with the run folder and protocol files as absolute paths: a worker (a Ray worker in another
-    working directory) reads and writes the same files as the driver."""
+    working directory) reads and writes the same files as the driver. A URL ``out`` is already canonical."""
+    from svrbench.bench.harness.store import is_url
+
     names = tuple(str(Path(n).absolute()) if n.endswith(".toml") and Path(n).is_file() else n for n in cfg.protocols)
-    return replace(cfg, out=Path(cfg.out).absolute(), protocols=names)
+    return replace(cfg, out=cfg.out if is_url(cfg.out) else Path(cfg.out).absolute(), protocols=names)
 
 
 _WORKER_RUNNER: "Runner | None" = None
