@@ -9,9 +9,10 @@ so a crash costs one outcome, as locally) that requests ``num_cpus`` = the metho
 cancelled with ``force=True`` (its Ray worker process dies, and an external command with it: parent-death
 signal). The task function runs inside :func:`svrbench.bench.harness.pool.isolated` (the same per-task
 isolation as the local pool, Ray also reusing its worker processes) and writes its records atomically
-into the run folder itself; the driver only aggregates the returned records. The run folder must be
-the same path on every node (a shared file system); the ``SVRBENCH_*`` variables of the driver are set
-in each task. Without ``address`` a local cluster (``workers`` CPUs, no dashboard, 127.0.0.1) is started
+into the run folder itself; the driver only aggregates the returned records. A local run folder must be
+the same path on every node (a shared file system); with an fsspec URL ``out`` (``s3://...``;
+:mod:`svrbench.bench.harness.store`) only the records and run.json go to the URL and each node keeps its
+work files in its own staging folder. The ``SVRBENCH_*`` variables of the driver are set in each task. Without ``address`` a local cluster (``workers`` CPUs, no dashboard, 127.0.0.1) is started
 and stopped by the run; an already initialised Ray (``ray.init`` by the caller) is used as it is.
 """
 

@@ -3,6 +3,7 @@ tables read them back, work files stay in a local staging folder; a plain path i
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from dataclasses import replace
 
@@ -18,7 +19,8 @@ from svrbench.bench.harness.pool import WorkerPool
 from svrbench.bench.harness.runner import Runner
 from svrbench.bench.harness.store import FsspecStore, open_store, parse_out, staging_dir
 
-pytest.importorskip("fsspec")
+needs_fsspec = pytest.mark.skipif(importlib.util.find_spec("fsspec") is None,
+                                  reason="fsspec is not installed (the optional extra svrbench[fsspec])")
 
 N = 2 * 2  # items x (oracle, ellipsoid), one protocol
 
@@ -53,6 +55,7 @@ def local_reference(tmp_path):
     return stored(tmp_path / "local")
 
 
+@needs_fsspec
 def test_file_url_with_the_pool_equals_a_local_run_and_resumes_from_the_url(tmp_path, local_reference):
     url = f"file://{tmp_path}/remote/run"
     cfg = tiny(tmp_path, url)
@@ -73,6 +76,7 @@ def test_file_url_with_the_pool_equals_a_local_run_and_resumes_from_the_url(tmp_
     assert stored(url) == local_reference
 
 
+@needs_fsspec
 def test_memory_url_inline_and_table_reads_the_url(tmp_path, local_reference, capsys):
     from hostile_kit import cli
 
@@ -91,6 +95,7 @@ def test_memory_url_inline_and_table_reads_the_url(tmp_path, local_reference, ca
     assert "svrbench report reads a local run folder" in one_error(capsys, "report", url)
 
 
+@needs_fsspec
 def test_a_label_cannot_leave_the_url_root_and_a_raw_key_is_refused(tmp_path):
     url = f"memory://svrbench-test/{tmp_path.name}/esc"
     store = FsspecStore(url)
@@ -105,6 +110,7 @@ def test_a_label_cannot_leave_the_url_root_and_a_raw_key_is_refused(tmp_path):
     assert not store.fs.exists(f"/svrbench-test/{tmp_path.name}/x.json")
 
 
+@needs_fsspec
 @pytest.mark.parametrize("out, needle", [
     ("bogus://x/run", "Protocol not known: bogus"),
     ("memory://", "needs a folder"),
