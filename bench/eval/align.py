@@ -13,11 +13,15 @@ an optional x-mirror and translation are searched. :func:`naive_grid_align` is t
 (one ICP per candidate). :func:`align` is coarse-to-fine and far cheaper:
 
 1. score every (scale × yaw [× mirror]) candidate on ``coarse_points`` points by a truncated
-   two-way nearest-neighbour distance (KD trees, no ICP);
+   two-way nearest-point distance (voxel nearest-point fields of the ``medium_points`` sets,
+   :mod:`._distfield`; no ICP);
 2. keep the ``top_k`` best candidates that differ in yaw by >= ``diversity_deg`` (or in mirror),
    so a symmetric object or a 180° flip cannot trap the search;
 3. ICP each on ``medium_points`` points; pick by ``criterion`` at ``inlier_threshold``;
 4. a final ICP on up to ``final_points`` points.
+
+The GT side (its subsamples, KD-trees and field) depends only on the GT points and the settings, and
+is built once per process for all the predictions aligned to it (``eval.gtcache.memo``).
 
 Transforms act on the prediction: ``x' = matrix @ [x, 1] = scale * rotation @ x + translation``,
 in the units of the (normalised) inputs. Deterministic for a given ``seed``.
@@ -35,6 +39,7 @@ from svrbench.bench.core.errors import InputError
 from svrbench.bench.core.similarity import Similarity
 
 from svrbench.bench.eval import icp as _ops
+from svrbench.bench.eval._distfield import NearestField
 from svrbench.bench.eval.icp import angle_deg as _angle_deg, euler_rotation, so3_grid  # noqa: F401  (public here)
 
 CRITERIA = ("inliers", "fscore")
@@ -61,7 +66,9 @@ class AlignSettings:
     rotation grid ``so3_steps`` = azimuth x elevation x roll, as ZeroShape's 24x24x12 and MatchPropMesh's
     24^3 searches; coarse-scored, the best ``top_k`` at least ``diversity_deg`` apart refined by ICP) or
     ``"fixed"`` (the declared ``fixed_rotation_deg`` = (azimuth, elevation, roll), centroids matched, no
-    search, no ICP). ``icp_scale``: ICP fits a scale too, or only a rigid motion.
+    search, no ICP). ``icp_scale``: ICP fits a scale too, or only a rigid motion. ``icp_tolerance``: the
+    relative change of inlier fraction and RMSE at which the final ICP stops (open3d's default 1e-6);
+    ``search_icp_tolerance``: the same for the ``top_k`` ICPs that only choose the start of the final one.
     """
 
     scales: tuple[float, ...] = log_scales(0.65, 1.55, 8)
@@ -72,6 +79,8 @@ class AlignSettings:
     icp_threshold: float = 0.1
     icp_max_iter: int = 50
     icp_scale: bool = True
+    icp_tolerance: float = 1e-6
+    search_icp_tolerance: float = 1e-4
     coarse_points: int = 1000
     medium_points: int = 5000
     final_points: int = 20000
@@ -119,7 +128,8 @@ class AlignSettings:
 
 _BOOLS = ("mirror", "icp_scale", "naive_grid")
 _INTS = ("icp_max_iter", "coarse_points", "medium_points", "final_points", "top_k", "seed")
-_FLOATS = ("yaw_step_deg", "inlier_threshold", "coarse_threshold", "icp_threshold", "diversity_deg")
+_FLOATS = ("yaw_step_deg", "inlier_threshold", "coarse_threshold", "icp_threshold", "diversity_deg", "icp_tolerance",
+           "search_icp_tolerance")
 
 
 def _coerce(key: str, value: Any, where: str) -> Any:
@@ -175,6 +185,10 @@ def _validate(s: AlignSettings, where: str) -> None:
         v = getattr(s, key)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise InputError(f"{where}.{key}", f"must be a positive number, got {v!r}")
+    for key in ("icp_tolerance", "search_icp_tolerance"):
+        v = getattr(s, key)
+        if not (math.isfinite(v) and 0 < v < 1):
+            raise InputError(f"{where}.{key}", f"must be a number in (0, 1), got {v!r}")
     if s.yaw_step_deg > 360:
         raise InputError(f"{where}.yaw_step_deg", f"must be at most 360, got {s.yaw_step_deg}")
     if not (0 <= s.diversity_deg <= 180):
@@ -296,41 +310,77 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
         return _finish(mat, pred, cKDTree(gt), s.inlier_threshold, 1, 0, "fixed", False)
     if s.naive_grid:
         return naive_grid_align(pred, gt, settings=s)
-    rng = np.random.default_rng(s.seed)
-    pred_m, gt_m = _ops.subsample(pred, s.medium_points, rng), _ops.subsample(gt, s.medium_points, rng)
-    pred_c, gt_c = _ops.subsample(pred_m, s.coarse_points, rng), _ops.subsample(gt_m, s.coarse_points, rng)
-    pred_f, gt_f = _ops.subsample(pred, s.final_points, rng), _ops.subsample(gt, s.final_points, rng)
-    tree_pm, tree_gm = cKDTree(pred_m), cKDTree(gt_m)
+    tau = s.coarse_threshold
+    P = _side(pred, s, tau / min(s.scales), 0)
+    G, gt_pcd, gt_final_pcd, gt_tree = _gt_side(gt, s)
 
     c_pred, c_gt = pred.mean(0), gt.mean(0)
     if s.mode == "so3":
-        inits, n_cand = _so3_starts(s, pred_c, gt_c, tree_pm, tree_gm, c_pred, c_gt)
+        inits, n_cand = _so3_starts(s, P, G, c_pred, c_gt)
         starts = range(len(inits))
     else:
         grid = _grid(s)
         n_cand = len(grid)
         inits = np.stack([_ops.similarity(sc, y, m, c_pred, c_gt) for sc, y, m in grid])
-        scores = _ops.coarse_scores(inits, pred_c, gt_c, tree_pm, tree_gm, s.coarse_threshold)
+        scores = _ops.coarse_scores(inits, P.coarse, G.coarse, P.field, G.field, tau)
         order = np.lexsort((np.arange(len(grid)), scores))  # ascending score, ties by grid order
         starts = _diverse_top(order, grid, s.top_k, s.diversity_deg)
 
-    gt_m_pcd = _ops._pcd(gt_m)
+    def value(mat):
+        return _ops.criterion_value(s.criterion, *_ops.inlier_fractions(mat, P.medium, G.medium, P.tree, G.tree,
+                                                                          s.inlier_threshold))
+
     best, best_val = None, -1.0
     for i in starts:
-        mat = _ops.icp(pred_m, gt_m_pcd, inits[i], s.icp_threshold, s.icp_max_iter, s.icp_scale)
-        val = _ops.criterion_value(s.criterion, *_ops.inlier_fractions(mat, pred_m, gt_m, tree_pm, tree_gm,
-                                                                         s.inlier_threshold))
+        mat = _ops.icp(P.medium, gt_pcd, inits[i], s.icp_threshold, s.icp_max_iter, s.icp_scale,
+                       s.search_icp_tolerance)
+        val = value(mat)
         if val > best_val:
             best, best_val = mat, val
-    final = _ops.icp(pred_f, gt_f, best, s.icp_threshold, s.icp_max_iter, s.icp_scale)
-    val = _ops.criterion_value(s.criterion, *_ops.inlier_fractions(final, pred_m, gt_m, tree_pm, tree_gm,
-                                                                     s.inlier_threshold))
-    if val < best_val:  # the full-set refinement must not lose what the medium set found
+    final = _ops.icp(P.final, gt_final_pcd, best, s.icp_threshold, s.icp_max_iter, s.icp_scale, s.icp_tolerance)
+    if value(final) < best_val:  # the full-set refinement must not lose what the medium set found
         final = best
-    return _finish(final, pred, cKDTree(gt), s.inlier_threshold, n_cand, len(starts) + 1, s.mode, s.icp_scale)
+    return _finish(final, pred, gt_tree, s.inlier_threshold, n_cand, len(starts) + 1, s.mode, s.icp_scale)
 
 
-def _so3_starts(s: AlignSettings, pred_c, gt_c, tree_p, tree_g, c_pred, c_gt) -> tuple[np.ndarray, int]:
+@dataclass(frozen=True, eq=False)
+class _Side:
+    """One point set's share of a search: ``medium``/``coarse``/``final`` subsamples (coarse drawn from
+    medium), a KD-tree of ``medium`` and a :class:`NearestField` of it truncated at the field's tau."""
+
+    medium: np.ndarray
+    coarse: np.ndarray
+    final: np.ndarray
+    tree: Any
+    field: NearestField
+
+
+def _side(points: np.ndarray, s: AlignSettings, tau: float, stream: int) -> _Side:
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng([s.seed, stream])
+    medium = _ops.subsample(points, s.medium_points, rng)
+    coarse = _ops.subsample(medium, s.coarse_points, rng)
+    final = _ops.subsample(points, s.final_points, rng)
+    return _Side(medium, coarse, final, cKDTree(medium), NearestField(medium, tau))
+
+
+def _gt_side(gt: np.ndarray, s: AlignSettings):
+    """(GT side, open3d clouds of its medium and final sets, KD-tree of all GT points): the same for every prediction
+    aligned to this GT with these settings, so built once per process (``eval.gtcache.memo``)."""
+    from scipy.spatial import cKDTree
+
+    from svrbench.bench.eval.gtcache import array_key, memo
+
+    def build():
+        side = _side(gt, s, s.coarse_threshold, 1)
+        return side, _ops._pcd(side.medium), _ops._pcd(side.final), cKDTree(gt)
+
+    key = (array_key(gt), s.medium_points, s.coarse_points, s.final_points, s.coarse_threshold, s.seed)
+    return memo("align-gt", key, build)
+
+
+def _so3_starts(s: AlignSettings, P: _Side, G: _Side, c_pred, c_gt) -> tuple[np.ndarray, int]:
     """Coarse to fine over SO(3) x scales: score the ``so3_steps`` grid, keep the ``top_k`` best at least
     ``diversity_deg`` apart, re-score each on a 3^3 local grid of half the azimuth step, return the best
     local candidate per start (K,4,4) and the number of candidates scored."""
@@ -340,7 +390,7 @@ def _so3_starts(s: AlignSettings, pred_c, gt_c, tree_p, tree_g, c_pred, c_gt) ->
         return np.stack([Similarity(sc, R, np.zeros(3)).anchored(c_pred, c_gt).matrix for R in rs for sc in scales])
 
     inits = mats(rots, s.scales)
-    scores = _ops.coarse_scores(inits, pred_c, gt_c, tree_p, tree_g, s.coarse_threshold)
+    scores = _ops.coarse_scores(inits, P.coarse, G.coarse, P.field, G.field, s.coarse_threshold)
     chosen: list[int] = []
     for i in np.lexsort((np.arange(len(inits)), scores)):
         Ri = inits[i][:3, :3] / np.cbrt(np.linalg.det(inits[i][:3, :3]))
@@ -356,7 +406,7 @@ def _so3_starts(s: AlignSettings, pred_c, gt_c, tree_p, tree_g, c_pred, c_gt) ->
         sc = float(np.cbrt(np.linalg.det(inits[i][:3, :3])))
         R = inits[i][:3, :3] / sc
         cand = mats([R @ d for d in local], (sc,))
-        sc_local = _ops.coarse_scores(cand, pred_c, gt_c, tree_p, tree_g, s.coarse_threshold)
+        sc_local = _ops.coarse_scores(cand, P.coarse, G.coarse, P.field, G.field, s.coarse_threshold)
         n += len(cand)
         out.append(cand[int(np.argmin(sc_local))])
     return np.stack(out), n
@@ -386,7 +436,7 @@ def naive_grid_align(pred_points: np.ndarray, gt_points: np.ndarray, scales: tup
     best, best_val = None, -1.0
     for sc, y, m in grid:
         mat = _ops.icp(pred_f, gt_pcd, _ops.similarity(sc, y, m, c_pred, c_gt), s.icp_threshold, s.icp_max_iter,
-                       s.icp_scale)
+                       s.icp_scale, s.icp_tolerance)
         val = _ops.criterion_value(s.criterion, *_ops.inlier_fractions(mat, pred_f, gt_f, tree_p, tree_g,
                                                                          s.inlier_threshold))
         if val > best_val:

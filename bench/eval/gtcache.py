@@ -9,8 +9,9 @@
   memory (LRU, at most :data:`MEMORY_BYTES`) and on disk (``<cache root>/gt_points/<key>.npz``, written
   atomically, read back bit-identically), so a later run, or another worker, samples nothing.
 
-KD-trees are not shared yet: ``metrics.chamfer.nn_distances`` and ``eval.align`` build their own from
-the (shared) points; building one is a few ms against the queries that dominate.
+- :func:`memo`: derived GT structures kept in this process by a content key (the alignment's GT side:
+  its subsamples, KD-trees and nearest-point field, :mod:`svrbench.bench.eval.align`), so the methods
+  of one item build them once.
 
 ``SVRBENCH_GT_CACHE=0`` turns all of it off (every call computes, nothing is read or written);
 ``SVRBENCH_GT_CACHE=memory`` keeps the in-memory part only. :data:`STATS` counts hits and misses.
@@ -31,9 +32,13 @@ MEMORY_BYTES = 512 * 2**20  # in-memory point sets, per process
 MAX_MESHES = 8  # loaded GT meshes kept per process
 MAX_FILE_BYTES = 2 * 2**30  # a cache file larger than this is ignored (recomputed)
 
-STATS = {"mesh_hits": 0, "mesh_misses": 0, "points_memory": 0, "points_disk": 0, "points_computed": 0}
+STATS = {"mesh_hits": 0, "mesh_misses": 0, "points_memory": 0, "points_disk": 0, "points_computed": 0,
+         "memo_hits": 0, "memo_misses": 0}
+
+MAX_MEMO = 8  # derived GT structures kept per process
 
 _meshes: "OrderedDict[tuple, object]" = OrderedDict()
+_memo: "OrderedDict[tuple, object]" = OrderedDict()
 _points: "OrderedDict[str, object]" = OrderedDict()
 _code: str | None = None
 
@@ -48,6 +53,7 @@ def clear() -> None:
     """Forget everything kept in memory (the disk cache stays) and reset :data:`STATS`."""
     _meshes.clear()
     _points.clear()
+    _memo.clear()
     for k in STATS:
         STATS[k] = 0
 
@@ -70,6 +76,33 @@ def gt_mesh(path, frame: str):
     while len(_meshes) > MAX_MESHES:
         _meshes.popitem(last=False)
     return mesh
+
+
+def array_key(*arrays: np.ndarray) -> str:
+    """BLAKE2b of arrays' dtypes, shapes and bytes: a content key for :func:`memo`."""
+    h = hashlib.blake2b(digest_size=20)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def memo(kind: str, key, build):
+    """``build()``, kept in this process under ``(kind, key)`` (LRU of :data:`MAX_MEMO`); ``key`` must
+    determine the result (e.g. :func:`array_key` of the inputs plus the settings). Off: always builds."""
+    if mode() == "off":
+        return build()
+    k = (kind, key)
+    if k in _memo:
+        STATS["memo_hits"] += 1
+        _memo.move_to_end(k)
+        return _memo[k]
+    STATS["memo_misses"] += 1
+    value = _memo[k] = build()
+    while len(_memo) > MAX_MEMO:
+        _memo.popitem(last=False)
+    return value
 
 
 def _code_digest() -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from svrbench.bench.core.similarity import MIRROR_X, Similarity
+from svrbench.bench.core.threads import query_workers
 
 
 def similarity(scale: float, yaw_deg: float, mirror: bool, src_centre: np.ndarray, dst_centre: np.ndarray) -> np.ndarray:
@@ -46,30 +47,32 @@ def subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarra
 
 def nn_dist(tree, query: np.ndarray, bound: float = np.inf) -> np.ndarray:
     """Nearest-neighbour distances of ``query`` in a cKDTree; ``inf`` beyond ``bound``."""
-    d, _ = tree.query(query, k=1, distance_upper_bound=bound, workers=-1)
+    d, _ = tree.query(query, k=1, distance_upper_bound=bound, workers=query_workers())
     return d
 
 
-def coarse_scores(matrices: np.ndarray, pred_q: np.ndarray, gt_q: np.ndarray, pred_tree, gt_tree,
+def coarse_scores(matrices: np.ndarray, pred_q: np.ndarray, gt_q: np.ndarray, pred_field, gt_field,
                   tau: float, chunk: int = 64) -> np.ndarray:
     """Truncated two-way mean NN distance (lower is better) of each candidate similarity (K,4,4).
 
-    pred→GT: transformed ``pred_q`` against ``gt_tree``. GT→pred: ``gt_q`` taken into the pred frame
-    by the inverse similarity and queried against ``pred_tree``; distances there are multiplied by the
-    candidate's scale (a similarity scales all distances by s). Each distance is clipped at ``tau``.
+    pred→GT: transformed ``pred_q`` looked up in ``gt_field``. GT→pred: ``gt_q`` taken into the pred
+    frame by the inverse similarity and looked up in ``pred_field``; distances there are multiplied by
+    the candidate's scale (a similarity scales all distances by s). Each distance is clipped at ``tau``.
+    The fields are :class:`~svrbench.bench.eval._distfield.NearestField` (anything with ``tau`` and
+    ``distances(q)``); ``pred_field.tau`` must reach ``tau / s`` for every candidate's scale s.
     """
     out = np.empty(len(matrices))
     for lo in range(0, len(matrices), chunk):
         mats = matrices[lo:lo + chunk]
         lin, t = mats[:, :3, :3], mats[:, :3, 3]
         scale = np.abs(np.linalg.det(lin)) ** (1.0 / 3.0)
+        if gt_field.tau < tau * (1 - 1e-9) or pred_field.tau * scale.min() < tau * (1 - 1e-9):
+            raise ValueError("coarse_scores: a field's truncation is below the score's")
         fwd = np.einsum("kij,nj->kni", lin, pred_q) + t[:, None, :]
-        d_f = np.minimum(nn_dist(gt_tree, fwd.reshape(-1, 3), tau), tau).reshape(len(mats), -1)
+        d_f = np.minimum(gt_field.distances(fwd.reshape(-1, 3)), tau).reshape(len(mats), -1)
         inv = np.linalg.inv(lin)
         back = np.einsum("kij,knj->kni", inv, gt_q[None, :, :] - t[:, None, :])
-        bound = float(tau / scale.min())
-        d_b = nn_dist(pred_tree, back.reshape(-1, 3), bound).reshape(len(mats), -1) * scale[:, None]
-        d_b = np.minimum(d_b, tau)
+        d_b = np.minimum(pred_field.distances(back.reshape(-1, 3)).reshape(len(mats), -1) * scale[:, None], tau)
         out[lo:lo + chunk] = 0.5 * (d_f.mean(1) + d_b.mean(1))
     return out
 
@@ -105,9 +108,12 @@ def _pcd(points: np.ndarray):
     return pcd
 
 
-def icp(src: np.ndarray, dst, init: np.ndarray, threshold: float, max_iter: int, with_scaling: bool) -> np.ndarray:
+def icp(src: np.ndarray, dst, init: np.ndarray, threshold: float, max_iter: int, with_scaling: bool,
+        tolerance: float = 1e-6) -> np.ndarray:
     """Point-to-point ICP (open3d) of ``src`` onto ``dst`` from ``init``; returns a 4x4 similarity.
 
+    Stops after ``max_iter`` iterations or when the relative change of both the inlier fraction and the
+    inlier RMSE falls below ``tolerance`` (open3d's default is 1e-6).
     ``dst`` may be an (M,3) array or an open3d PointCloud built once by the caller. Guards against
     degenerate sets and runaway scale: a non-finite or singular result, or one whose scale is off by
     more than ``ICP_MAX_RESCALE`` from ``init``'s, returns ``init`` unchanged. (ICP with scaling can
@@ -122,7 +128,8 @@ def icp(src: np.ndarray, dst, init: np.ndarray, threshold: float, max_iter: int,
         res = reg.registration_icp(
             _pcd(src), target, float(threshold), np.asarray(init, dtype=np.float64),
             reg.TransformationEstimationPointToPoint(bool(with_scaling)),
-            reg.ICPConvergenceCriteria(max_iteration=int(max_iter)))
+            reg.ICPConvergenceCriteria(relative_fitness=float(tolerance), relative_rmse=float(tolerance),
+                                       max_iteration=int(max_iter)))
         out = np.asarray(res.transformation, dtype=np.float64).copy()
     except RuntimeError:
         return init.copy()
