@@ -50,14 +50,18 @@ def _points(x, name: str) -> np.ndarray:
     return p
 
 
-def nn_distances(pred_points, gt_points, workers: int = -1) -> NNResult:
+def nn_distances(pred_points, gt_points, workers: int | None = None) -> NNResult:
     """Two-way nearest neighbours, pred (Np,3) <-> GT (Ng,3), with scipy cKDTree (one tree each).
 
-    ``workers=-1`` queries on all cores. Distances are in the units given (callers subtract the
+    ``workers``: query threads (-1 all cores; None: ``bench.core.threads.query_workers()``, which the
+    local executors cap per worker). Distances are in the units given (callers subtract the
     GT centre first so far-from-origin coordinates lose no precision).
     """
     from scipy.spatial import cKDTree
 
+    from svrbench.bench.core.threads import query_workers
+
+    workers = query_workers() if workers is None else workers
     p, g = _points(pred_points, "pred_points"), _points(gt_points, "gt_points")
     # balanced_tree=False (sliding-midpoint splits) builds ~2x faster with the same query results.
     tg = cKDTree(g, balanced_tree=False, compact_nodes=False)

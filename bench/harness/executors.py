@@ -81,12 +81,16 @@ def _watch_driver(pid: int, token: str | None, poll_s: float = 0.5) -> None:
             os._exit(137)
 
 
-def _child(fn, task, conn, driver: tuple[int, str | None] | None = None, env: dict | None = None) -> None:
+def _child(fn, task, conn, driver: tuple[int, str | None] | None = None, env: dict | None = None,
+           threads: int | None = None) -> None:
     import threading
 
     from svrbench.bench.core.procs import become_subreaper
+    from svrbench.bench.core.threads import limit
 
     os.environ.update(env or {})  # the driver's SVRBENCH_* (a forkserver child has the server's environment)
+    if threads is not None:
+        limit(threads)  # this process's share of the cores (bench.core.threads)
 
     os.setpgid(0, 0)  # own process group: a timeout kills what the task started too
     become_subreaper()  # orphaned grandchildren stay in this tree, so a timeout finds them
@@ -112,6 +116,7 @@ class LocalProcessExecutor:
 
     def run(self, fn, tasks, timeout_of):
         from svrbench.bench.core.procs import start_time
+        from svrbench.bench.core.threads import per_worker
 
         driver = (os.getpid(), start_time(os.getpid()))
         env = {k: v for k, v in os.environ.items() if k.startswith("SVRBENCH_")}
@@ -121,7 +126,8 @@ class LocalProcessExecutor:
             while pending and len(running) < self.workers:
                 t = pending.pop(0)
                 recv, send = self._ctx.Pipe(duplex=False)
-                p = self._ctx.Process(target=_child, args=(fn, t, send, driver, env), daemon=True)
+                p = self._ctx.Process(target=_child, args=(fn, t, send, driver, env, per_worker(self.workers)),
+                                      daemon=True)
                 p.start()
                 send.close()
                 running.append((t, p, recv, time.perf_counter(), float(timeout_of(t))))

@@ -15,7 +15,8 @@ a replacement worker. External commands run in their own sessions (``methods.ext
 with the worker (parent-death signal); each worker is its own process group and a child subreaper and
 watches the driver, so workers die with the driver, even after ``kill -9``. ``max_tasks`` recycles a
 worker after that many tasks (None: never). ``fn`` and tasks must be picklable. Each task runs with the
-driver's current ``SVRBENCH_*`` environment variables.
+driver's current ``SVRBENCH_*`` environment variables. Each worker gets ``cores // workers`` threads
+for its KD-tree queries and OpenMP libraries (:mod:`svrbench.bench.core.threads`).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import wait
 from typing import Any
 
+from svrbench.bench.core.threads import per_worker
 from svrbench.bench.harness.executors import Outcome, _kill_tree, _watch_driver, died
 
 TASK_SEED = 0  # global generators are reseeded to this before every task (a fresh process would be unseeded)
@@ -93,13 +95,16 @@ def _reap_leftovers() -> None:
             time.sleep(0.005)
 
 
-def _worker_main(conn, driver: tuple[int, str | None] | None) -> None:
+def _worker_main(conn, driver: tuple[int, str | None] | None, threads: int | None = None) -> None:
     """A worker's loop: receive ``(fn, task, env)``, run it isolated with ``env`` set, send ``(status, value, error)``;
-    ``None`` ends the loop."""
+    ``None`` ends the loop. ``threads``: this worker's share of the cores (``bench.core.threads.limit``)."""
     import threading
 
     from svrbench.bench.core.procs import become_subreaper
+    from svrbench.bench.core.threads import limit
 
+    if threads is not None:
+        limit(threads)
     os.setpgid(0, 0)  # own process group: a timeout kills what its task started too
     become_subreaper()  # orphaned grandchildren stay in this tree, so the walk finds them
     if driver is not None and driver[1] is not None:
@@ -151,7 +156,7 @@ class WorkerPool:
 
     def _spawn(self, driver) -> _Slot:
         mine, theirs = self._ctx.Pipe(duplex=True)
-        p = self._ctx.Process(target=_worker_main, args=(theirs, driver), daemon=True)
+        p = self._ctx.Process(target=_worker_main, args=(theirs, driver, per_worker(self.workers)), daemon=True)
         p.start()
         theirs.close()
         self.started += 1
