@@ -153,6 +153,7 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="pool1,pool2,ray2,nogt2,warm2")
     ap.add_argument("--subdiv", type=int, default=4, help="GT icosphere subdivisions (4: 2562 vertices)")
     ap.add_argument("--keep", help="keep the generated meshes and runs in this folder")
+    ap.add_argument("--results", default="scaleout.md", help="file name under bench/perf/results")
     ap.add_argument("--overhead", type=int, default=200, help="no-op tasks per executor for the per-task cost (0: skip)")
     a = ap.parse_args(argv)
     os.environ.setdefault("SVRBENCH_MITSUBA_VARIANT", "scalar_rgb")  # geometry only: no renderer probe
@@ -174,7 +175,8 @@ def main(argv=None) -> int:
               + (f", ray init {r['ray_init_s']:.1f} s" if r["ray_init_s"] else ""), flush=True)
     by = {r["mode"]: r for r in rows}
     lines = [f"# scale-out: {a.items} generated items x {len(METHODS)} methods, `{a.protocol}`, metrics only",
-             "", f"Command: `python bench/perf/scaleout.py --items {a.items} --protocol {a.protocol} --modes {a.modes}`",
+             "", f"Command: `python bench/perf/scaleout.py --items {a.items} --protocol {a.protocol} --modes {a.modes}"
+             f" --results {a.results}`",
              f"Machine: {os.cpu_count()} CPUs, load average at start/end see below; {time.strftime('%Y-%m-%d %H:%M')}",
              "", "| mode | executor | workers | wall s | cells/s | items/s | records |", "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -204,7 +206,7 @@ def main(argv=None) -> int:
     text = "\n".join(lines) + "\n"
     print(text)
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "scaleout.md").write_text(text)
+    (RESULTS / a.results).write_text(text)
     if not a.keep:
         shutil.rmtree(work, ignore_errors=True)
     return 0 if all(r["records"] != "DIFFERENT" for r in rows) else 1
