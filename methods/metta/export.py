@@ -1,6 +1,10 @@
 """Export of the adapted mesh with baked PBR textures: GLB (glTF metallicRoughness) and OBJ/MTL.
 
-1. UV atlas by ``xatlas.parametrize`` (default options, as the official code).
+1. UV atlas by ``xatlas.parametrize`` (default options, as the official code). Its time grows quickly with
+   face and chart count (minutes for a noisy 20k-face surface), so a mesh of more than
+   :data:`XATLAS_MAX_FACES` faces or :data:`XATLAS_MAX_PARTS` connected parts gets a bounded-time
+   per-triangle atlas instead (:func:`triangle_atlas`, two triangles per square cell, at a texture
+   resolution of up to :data:`FALLBACK_MAX_RES` px); the result says which layout was used.
 2. Bake: every texel centre of a ``tex_res``² atlas covered by a UV triangle gets the surface point
    at its barycentric coordinates; the texture network is queried there (normalised object space)
    for k_d, roughness, metallic and the normal perturbation. Texels within ``pad`` px of a chart
@@ -30,12 +34,56 @@ def _srgb(x: np.ndarray) -> np.ndarray:
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
 
 
+XATLAS_MAX_FACES = 40_000
+XATLAS_MAX_PARTS = 64
+FALLBACK_MAX_RES = 1024
+
+
 def uv_atlas(vertices: np.ndarray, faces: np.ndarray):
     """(vertices (K',3), faces (F,3), uv (K',2)) after xatlas; seams duplicate vertices."""
     import xatlas
 
     vmap, idx, uv = xatlas.parametrize(np.asarray(vertices, np.float32), np.asarray(faces, np.uint32))
     return np.asarray(vertices)[vmap], idx.astype(np.int64), uv.astype(np.float64)
+
+
+def triangle_atlas(vertices: np.ndarray, faces: np.ndarray):
+    """(vertices (3F,3), faces (F,3), uv (3F,2)): every triangle its own chart, two per square cell of a
+    ceil(sqrt(F/2))² grid, each inset by a tenth of the cell so no two share a texel edge. O(F)."""
+    f = np.asarray(faces, np.int64)
+    g = int(np.ceil(np.sqrt(max(1, (len(f) + 1) // 2))))
+    cell, e = 1.0 / g, 0.1 / g
+    j = np.arange(len(f)) // 2
+    x0, y0 = (j % g) * cell, (j // g) * cell
+    x1, y1 = x0 + cell, y0 + cell
+    lower = np.stack([np.stack([x0 + e, y0 + e], -1), np.stack([x1 - 2 * e, y0 + e], -1),
+                      np.stack([x0 + e, y1 - 2 * e], -1)], 1)
+    upper = np.stack([np.stack([x1 - e, y1 - e], -1), np.stack([x0 + 2 * e, y1 - e], -1),
+                      np.stack([x1 - e, y0 + 2 * e], -1)], 1)
+    uv = np.where((np.arange(len(f)) % 2 == 0)[:, None, None], lower, upper).reshape(-1, 2)
+    return np.asarray(vertices)[f.reshape(-1)], np.arange(3 * len(f)).reshape(-1, 3), uv
+
+
+def _parts(faces: np.ndarray, n_vertices: int) -> int:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, np.int64)
+    a = coo_matrix((np.ones(2 * f.size), (np.r_[f.ravel(), np.roll(f, 1, 1).ravel()],
+                                          np.r_[np.roll(f, 1, 1).ravel(), f.ravel()])), shape=(n_vertices,) * 2)
+    used = np.zeros(n_vertices, bool)
+    used[f.ravel()] = True
+    _, labels = connected_components(a, directed=False)
+    return len(np.unique(labels[used]))
+
+
+def atlas(vertices: np.ndarray, faces: np.ndarray, res: int):
+    """(vertices, faces, uv, texture resolution, layout name): xatlas, or :func:`triangle_atlas` for a
+    mesh past the limits above (then ``res`` grows to give ~4 texels a triangle, up to FALLBACK_MAX_RES)."""
+    if len(faces) <= XATLAS_MAX_FACES and _parts(faces, len(vertices)) <= XATLAS_MAX_PARTS:
+        return (*uv_atlas(vertices, faces), res, "xatlas")
+    want = int(2 ** np.ceil(np.log2(np.sqrt(8.0 * len(faces)))))
+    return (*triangle_atlas(vertices, faces), max(res, min(FALLBACK_MAX_RES, want)), "per-triangle")
 
 
 def raster_uv(uv: np.ndarray, faces: np.ndarray, res: int):
@@ -115,7 +163,7 @@ def export_textured(vertices_n: np.ndarray, faces: np.ndarray, texture_fn: Calla
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    v_n, f, uv = uv_atlas(vertices_n, faces)
+    v_n, f, uv, res, layout = atlas(vertices_n, faces, res)
     imgs = bake(v_n, f, uv, texture_fn, res, pad)
     kd, orm, nrm = _srgb(imgs["kd"]), imgs["orm"], imgs["normal"]
     paths = {"kd": out / "texture_kd.png", "ks": out / "texture_ks.png", "n": out / "texture_n.png"}
@@ -142,4 +190,5 @@ def export_textured(vertices_n: np.ndarray, faces: np.ndarray, texture_fn: Calla
     lines += [f"f {a}/{a}/{a} {b}/{b}/{b} {c}/{c}/{c}" for a, b, c in f + 1]
     (out / "mesh.obj").write_text("\n".join(lines) + "\n")
     return {"glb": str(glb), "obj": str(out / "mesh.obj"), "mtl": str(out / "mesh.mtl"),
-            **{f"texture_{k}": str(p) for k, p in paths.items()}, "texel_coverage": float(imgs["covered"].mean())}
+            **{f"texture_{k}": str(p) for k, p in paths.items()}, "texel_coverage": float(imgs["covered"].mean()),
+            "uv_layout": layout, "texture_res": int(res)}

@@ -215,3 +215,35 @@ def test_export_glb_roundtrip_pbr_textures_and_uvs(tmp_path):
     o = trimesh.load(out["obj"], force="mesh")
     assert len(o.faces) == len(s.faces)
     assert "map_Kd texture_kd.png" in (tmp_path / "mesh.mtl").read_text()
+
+
+def test_a_mesh_past_the_xatlas_limits_gets_the_per_triangle_atlas(tmp_path, monkeypatch):
+    """Many faces or parts (an exploded surface) -> the O(F) per-triangle atlas: UVs in [0, 1], every
+    triangle's texels its own, the GLB still loads with the same geometry."""
+    import trimesh
+
+    from svrbench.methods.metta import export
+    from svrbench.methods.metta.hashgrid import TextureNet
+
+    parts = [trimesh.creation.icosphere(1, radius=0.05).apply_translation(c)
+             for c in np.random.default_rng(0).uniform(-0.5, 0.5, (70, 3))]
+    m = trimesh.util.concatenate(parts)  # 70 parts > XATLAS_MAX_PARTS
+    v, f, uv, res, layout = export.atlas(np.asarray(m.vertices), np.asarray(m.faces), 64)
+    assert layout == "per-triangle" and len(f) == len(m.faces) and uv.min() >= 0 and uv.max() <= 1
+    assert res == 256  # ~4 texels a triangle: 2^ceil(log2(sqrt(8 * 5600)))
+    ys, xs, tri, _ = export.raster_uv(uv, f, res)
+    texel = ys * res + xs
+    owner = {}
+    for t, k in zip(tri, texel):
+        assert owner.setdefault(k, t) == t  # no texel is covered by two triangles
+    assert len(np.unique(tri)) > 0.9 * len(f)  # nearly every triangle got a texel
+    assert np.allclose(v[f], np.asarray(m.vertices)[np.asarray(m.faces)])  # same triangles, split vertices
+    monkeypatch.setattr(export, "XATLAS_MAX_PARTS", 10_000)
+    assert export.atlas(np.asarray(parts[0].vertices), np.asarray(parts[0].faces), 64)[4] == "xatlas"
+    monkeypatch.setattr(export, "XATLAS_MAX_FACES", 10)
+    assert export.atlas(np.asarray(parts[0].vertices), np.asarray(parts[0].faces), 64)[4] == "per-triangle"
+    tn = TextureNet(1.05, dict(levels=2, log2_table=8, base_res=4, max_res=8))
+    out = export.export_textured(np.asarray(m.vertices), np.asarray(m.faces), tn.texture_at, tmp_path, res=64)
+    assert out["uv_layout"] == "per-triangle" and out["texture_res"] == 256
+    g = trimesh.load(out["glb"], force="mesh")
+    assert np.isclose(g.area, m.area, rtol=1e-4)
