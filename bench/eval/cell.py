@@ -96,21 +96,31 @@ def evaluate_cell(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, images: 
 
 
 
+TRACE_LEFT_OUT = ("volume_iou",)  # inside/outside tests of every snapshot: ~20 s each on a 50k-face open surface
+
+
 def evaluate_trace(trace, frame: str, gt: LoadedMesh, protocol: Protocol, item_id: str | None = None) -> list[dict]:
-    """An iterative method's anytime trace, each step's mesh scored on the protocol's geometry metrics:
-    ``[{mesh_path, elapsed_s, label, metrics}]`` (``metrics`` empty when the protocol asks none, and a
-    step whose mesh cannot be read or scored keeps ``error`` instead). Error against run time, per item."""
+    """An iterative method's anytime trace, each step's mesh scored on the protocol's point-based geometry
+    metrics (all but :data:`TRACE_LEFT_OUT`, which the final mesh's record still has): ``[{mesh_path,
+    elapsed_s, label, metrics}]`` (``metrics`` empty when the protocol asks none, and a step whose mesh
+    cannot be read or scored keeps ``error`` instead). Error against run time, per item."""
+    from dataclasses import replace
+
     from svrbench.bench.core.errors import SvrbenchError
     from svrbench.bench.core.meshio import load_mesh
 
     plan = plan_protocol(protocol, False)
+    wanted = tuple(m for m in plan.geometry if m not in TRACE_LEFT_OUT)
+    if wanted != tuple(plan.geometry):
+        protocol = replace(protocol, metrics=replace(protocol.metrics, names=tuple(
+            m for m in protocol.metrics.names if m not in TRACE_LEFT_OUT)))
     out = []
     for step in trace:
         entry = dict(step)
-        if plan.geometry:
+        if wanted:
             try:
                 res = evaluate_meshes(load_mesh(step["mesh_path"], frame), gt, protocol, item_id=item_id)
-                entry["metrics"] = {k: v for k, v in res.metrics.items() if k in plan.geometry}
+                entry["metrics"] = {k: v for k, v in res.metrics.items() if k in wanted}
             except (SvrbenchError, ValueError) as e:
                 entry["error"] = str(e)
         out.append(entry)

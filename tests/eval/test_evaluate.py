@@ -212,7 +212,9 @@ def test_trace_steps_are_scored_on_the_protocols_geometry_metrics(tmp_path):
     out = evaluate_trace(steps, "y-up", load_mesh(gt), proto)
     cd = [s["metrics"]["chamfer_l1"] for s in out[:3]]
     assert cd[0] > cd[1] > cd[2] and cd[2] < 0.02  # the last is the GT itself, up to sampling
-    assert set(out[0]["metrics"]) == set(proto.geometry_metrics) and out[0]["label"] == "it0"
+    # the protocol's metrics but volume IoU (inside tests of every snapshot: left out, stated in TRACE_LEFT_OUT)
+    assert "volume_iou" in proto.geometry_metrics
+    assert set(out[0]["metrics"]) == set(proto.geometry_metrics) - {"volume_iou"} and out[0]["label"] == "it0"
     assert "metrics" not in out[3] and "missing.ply" in out[3]["error"]
 
 
