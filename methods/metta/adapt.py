@@ -10,7 +10,10 @@ camera (official groups and learning rates; gradient norm clipped per group).
 Guards (the item fails with :class:`MethodFailed` and a reason instead of crashing or writing NaN):
 a loss term that is not finite skips that step; ``max_bad_steps`` consecutive ones fail the item
 (naming the term); non-finite parameters after a step fail it; an extracted surface with no
-faces, or one not seen by the reference camera, fails it ("surface lost").
+faces, or one not seen by the reference camera, fails it ("surface lost"); one with more than
+``max_face_growth`` times the first iteration's faces and more than :data:`FOAM_FRACTION` of the grid's
+tets fails it ("surface exploded": the SDF turned to foam, sign changes in most tets; seen with the
+degraded-views prior on 3 of 29 synthetic objects, 176-196k faces on the 32 grid).
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ from .dmtet import GridTensors, laplacian_loss, marching_tets, sdf_edge_reg
 from .hashgrid import GeometryNet, TextureNet
 from .losses import LossWeights, assemble, mask_l1, photo_l1
 from .tets import tet_grid
+
+FOAM_FRACTION = 0.3  # faces per tet above which a surface is foam (the largest sane one seen, a mug: 0.26)
 
 
 def srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
@@ -192,6 +197,7 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
     budget = float(o["time_budget_s"])
     from svrbench.bench.core.progress import progress
 
+    growth, faces0 = float(o["max_face_growth"]), None
     for it in progress(range(n_iter), "metta adapt", n_iter, unit="it", every=0):  # a bar on a TTY, else one line
         if it == drop_at:
             for g in opt_geo.param_groups:
@@ -200,6 +206,10 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
         sdf, verts, faces = current
         if faces.shape[0] == 0:
             raise MethodFailed(f"metta: surface lost at iteration {it} (the SDF has no zero crossing in the grid)")
+        faces0 = faces0 or int(faces.shape[0])
+        if growth > 0 and faces.shape[0] > max(growth * faces0, FOAM_FRACTION * scene.grid.tets.shape[0]):
+            raise MethodFailed(f"metta: surface exploded at iteration {it} ({faces.shape[0]} faces, "
+                               f"{faces.shape[0] / faces0:.1f}x the first iteration's {faces0}: the SDF turned to foam)")
         out = scene.render(verts, faces, vc(), size, color_space)
         if not bool(out["raster"].valid.any()):
             raise MethodFailed(f"metta: surface lost at iteration {it} (nothing visible from the reference camera)")

@@ -28,7 +28,7 @@ SCHEMA: dict[str, dict[str, type]] = {
                "learn_radius": bool, "radius_lr": float},
     "optim": {"iterations": int, "geo_lr": float, "tex_lr": float, "geo_schedule": float, "geo_lr_drop": float,
               "grad_clip": float, "render_res": int, "novel_views": int, "trace_every": int, "time_budget_s": float,
-              "max_bad_steps": int, "weight_decay": float},
+              "max_bad_steps": int, "max_face_growth": float, "weight_decay": float},
     "losses": {"photo": float, "mask": float, "prior": float, "sdf_start": float, "sdf_end": float,
                "sdf_ramp": float, "sdf_mult": float, "laplacian": float, "laplacian_start": float,
                "laplacian_kind": str},

@@ -267,3 +267,16 @@ def test_official_adapter_fake_command(sphere_item, tmp_path):
     assert "--lambda_mesh_laplacian" in rec.meta["argv"] and rec.meta["ckpt"].endswith("zero123-xl.ckpt")
     with pytest.raises(InputError, match="main.py"):
         MettaOfficialMethod(repo=str(tmp_path))
+
+
+def test_a_surface_turned_to_foam_fails_with_a_reason(sphere_item, tmp_path, monkeypatch):
+    """More faces than max_face_growth x the first iteration's and FOAM_FRACTION of the tets: the item
+    fails ('surface exploded') instead of exporting foam; 0 turns the guard off."""
+    from svrbench.methods.metta import adapt
+
+    _, view, _ = sphere_item
+    monkeypatch.setattr(adapt, "FOAM_FRACTION", 0.0)
+    with pytest.raises(MethodFailed, match=r"surface exploded at iteration 0 \(\d+ faces, 1\.0x"):
+        _run(view, tmp_path / "a", export_obj=False, overrides={"optim.max_face_growth": 0.5})
+    rec = _run(view, tmp_path / "b", export_obj=False, overrides={"optim.max_face_growth": 0.0})
+    _finite_result(rec)
