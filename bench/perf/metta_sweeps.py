@@ -11,7 +11,7 @@ so an interrupted sweep resumes):
   base model (``occnet-procedural-ours``), each with and without the radius pre-optimisation
   (``camera.pre_iters = 0``). (gt-perturbed at d = 0 is hull1v's mesh at the GT camera, which is what
   hull1v already starts from, so it is the ``table1`` reference run.)
-- ``iters``: error against run time: 50, 100, 200, 400 iterations at tet grids 24 and 32.
+- ``iters``: error against run time: 50, 100, 200, 400, 1000 iterations at tet grids 24 and 32.
 - ``calib-lr``: does self-calibration recover the perturbation with a larger camera step? chair_00,
   d = -10, 10, ``camera.lr_deg`` 0.3 and 1.0 (the preset's 0.1 is in ``table1``).
 (The out-of-distribution repair on the GSO objects runs through the harness: ``bench/configs/metta_gso.toml``.)
@@ -80,7 +80,7 @@ def jobs(sweep: str) -> list[tuple[str, list[str]]]:
     elif sweep == "iters":
         ds, item = ITER_ITEM
         for res in (24, 32):
-            for n in (50, 100, 200, 400):
+            for n in (50, 100, 200, 400, 1000):
                 out.append(_job(f"{item}|grid={res}|iters={n}", ds, item, sets=(f"grid.resolution={res}",),
                                 iterations=n))
     else:
