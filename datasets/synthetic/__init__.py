@@ -101,6 +101,7 @@ def build_object(category: str, style: int, seed: int = 0):
     v = v - np.array([(lo[0] + hi[0]) / 2, lo[1], (lo[2] + hi[2]) / 2])
     v = np.round(v, 7)  # stable decimal values across platforms' last-bit noise
     tm = trimesh.Trimesh(v, f, process=False)
+    tm.merge_vertices()  # as load_mesh does: solids that only touch along an edge are not manifold once merged
     if not (tm.is_watertight and tm.is_winding_consistent and tm.volume > 0):
         raise AssertionError(f"synthetic {category}/{style} is not a watertight, outward-oriented solid")
     mat = material_for(category, stable_seed(f"{category}/{style}/material", seed), style)
