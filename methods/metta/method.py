@@ -16,12 +16,12 @@ CPU threads; on a shared 2-core machine 1 thread was ~10x faster than 2, OpenMP 
 The output mesh (``mesh/mesh.glb``) is in the world frame of the view's camera; the learned
 camera is ``Reconstruction.camera`` and ``meta["camera"]``. ``meta`` also records per object: the
 init (source, viewpoint), the fit (MSE, sign agreement), stage-1 radius, iterations run, seconds
-per iteration, loss trace, wall time per stage (``timings``) and peak memory (process RSS, MB).
+per iteration, loss trace, wall time per stage (``timings``) and peak memory (RSS, MB, over this task where
+the platform can reset the mark: ``peak_rss_scope`` "task", else "process").
 """
 
 from __future__ import annotations
 
-import resource
 from functools import partial
 import time
 from pathlib import Path
@@ -31,6 +31,7 @@ import numpy as np
 
 from svrbench.bench.core.errors import InputError
 
+from svrbench.bench.core.memory import peak_rss_mb, reset_peak
 from svrbench.bench.core.timing import Stopwatch
 from svrbench.methods._output import write_mesh_glb
 from ..base import MethodContext, MethodInfo, Reconstruction, TraceStep
@@ -43,10 +44,6 @@ VARIANTS = {  # id -> (prior name, prior options, needs GT)
     "metta-noprior": ("none", {}, False),
 }
 VERSION = "1"
-
-
-def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
 class MettaMethod:
@@ -151,7 +148,8 @@ class MettaMethod:
         ctx = context or MethodContext()
         workdir = Path(workdir)
         workdir.mkdir(parents=True, exist_ok=True)
-        sw, t_start, rss0 = Stopwatch(), time.perf_counter(), _peak_rss_mb()
+        sw, t_start, per_task = Stopwatch(), time.perf_counter(), reset_peak()
+        rss0 = peak_rss_mb()
         if view is None or view.camera is None:
             raise MethodFailed(f"{self.id}: needs the reference camera (view.camera is None)")
         if int(view.camera.width) != int(view.camera.height):
@@ -220,7 +218,8 @@ class MettaMethod:
                        "camera": {**t.camera, "radius": t.camera["radius"] / norm.scale}, "mesh_path": t.mesh_path}
                       for t in res.trace],
             "faces": int(len(res.faces)), "files": files,
-            "peak_rss_mb": _peak_rss_mb(), "peak_rss_mb_at_start": rss0,
+            "peak_rss_mb": peak_rss_mb(), "peak_rss_mb_at_start": rss0,
+            "peak_rss_scope": "task" if per_task else "process",
         }
         if dev == "cuda":
             meta["peak_cuda_mb"] = torch.cuda.max_memory_allocated() / 2**20
