@@ -77,8 +77,9 @@ def main(argv=None) -> int:
     out.append("")
     for v in variants:
         fw, cw, n = wins[v]
-        fv = [val[(v, i, "f")] for i in items if val.get((v, i, "f")) is not None]
-        f0 = [val[(a.init, i, "f")] for i in items if val.get((a.init, i, "f")) is not None]
+        paired = [i for i in items if None not in (val.get((v, i, "f")), val.get((a.init, i, "f")))]
+        fv = [val[(v, i, "f")] for i in paired]
+        f0 = [val[(a.init, i, "f")] for i in paired]  # the init over the same objects
         ss = [secs[(v, i)] for i in items if (v, i) in secs]
         mem = [_meta(a.run_dir, v, i).get("peak_rss_mb") for i in items]
         mem = [x for x in mem if x is not None]
