@@ -1,6 +1,6 @@
 """Nearest-neighbour distances between two point sets and every metric derived from them.
 
-One :func:`nn_distances` call (two scipy cKDTrees) feeds accuracy, completeness, Chamfer-L1/L2
+One :func:`nn_distances` call (two exact KD-tree queries, :mod:`.nearest`) feeds accuracy, completeness, Chamfer-L1/L2
 (mean or sum conventions), F-score (percent; ``<=`` or ``<``; on d or d²) and Hausdorff.
 Distances are Euclidean, float64, in the units of the points given: the evaluate pipeline has
 already subtracted the GT centre (and normalised per the protocol) before calling.
@@ -50,26 +50,18 @@ def _points(x, name: str) -> np.ndarray:
     return p
 
 
-def nn_distances(pred_points, gt_points, workers: int | None = None) -> NNResult:
-    """Two-way nearest neighbours, pred (Np,3) <-> GT (Ng,3), with scipy cKDTree (one tree each).
+def nn_distances(pred_points, gt_points) -> NNResult:
+    """Two-way nearest neighbours, pred (Np,3) <-> GT (Ng,3), exact (one :class:`NearestIndex` each).
 
-    ``workers``: query threads (-1 all cores; None: ``bench.core.threads.query_workers()``, which the
-    local executors cap per worker). Distances are in the units given (callers subtract the
-    GT centre first so far-from-origin coordinates lose no precision).
+    Distances are in the units given (callers subtract the GT centre first so far-from-origin
+    coordinates lose no precision).
     """
-    from scipy.spatial import cKDTree
+    from svrbench.metrics.nearest import NearestIndex
 
-    from svrbench.bench.core.threads import query_workers
-
-    workers = query_workers() if workers is None else workers
     p, g = _points(pred_points, "pred_points"), _points(gt_points, "gt_points")
-    # balanced_tree=False (sliding-midpoint splits) builds ~2x faster with the same query results.
-    tg = cKDTree(g, balanced_tree=False, compact_nodes=False)
-    d_pg, i_pg = tg.query(p, k=1, workers=workers)
-    tp = cKDTree(p, balanced_tree=False, compact_nodes=False)
-    d_gp, i_gp = tp.query(g, k=1, workers=workers)
-    return NNResult(np.asarray(d_pg, np.float64), np.asarray(d_gp, np.float64),
-                    np.asarray(i_pg, np.int64), np.asarray(i_gp, np.int64))
+    d_pg, i_pg = NearestIndex(g).query(p)
+    d_gp, i_gp = NearestIndex(p).query(g)
+    return NNResult(d_pg, d_gp, i_pg, i_gp)
 
 
 def _combine(a: float, b: float, combine: str, where: str) -> float:

@@ -40,6 +40,7 @@ from svrbench.bench.core.similarity import Similarity
 
 from svrbench.bench.eval import icp as _ops
 from svrbench.bench.eval._distfield import NearestField
+from svrbench.metrics.nearest import NearestIndex
 from svrbench.bench.eval.icp import angle_deg as _angle_deg, euler_rotation, so3_grid  # noqa: F401  (public here)
 
 CRITERIA = ("inliers", "fscore")
@@ -299,15 +300,13 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
     Coarse-to-fine search (module docstring); with ``settings.naive_grid`` the full grid of ICPs.
     Raises InputError for fewer than 3 points, non-finite or coincident points.
     """
-    from scipy.spatial import cKDTree
-
     s = settings or AlignSettings()
     pred = _check_points(pred_points, "pred points")
     gt = _check_points(gt_points, "gt points")
     if s.mode == "fixed":
         R = euler_rotation(*s.fixed_rotation_deg)
         mat = Similarity(1.0, R, np.zeros(3)).anchored(pred.mean(0), gt.mean(0)).matrix
-        return _finish(mat, pred, cKDTree(gt), s.inlier_threshold, 1, 0, "fixed", False)
+        return _finish(mat, pred, NearestIndex(gt), s.inlier_threshold, 1, 0, "fixed", False)
     if s.naive_grid:
         return naive_grid_align(pred, gt, settings=s)
     tau = s.coarse_threshold
@@ -356,25 +355,21 @@ class _Side:
 
 
 def _side(points: np.ndarray, s: AlignSettings, tau: float, stream: int) -> _Side:
-    from scipy.spatial import cKDTree
-
     rng = np.random.default_rng([s.seed, stream])
     medium = _ops.subsample(points, s.medium_points, rng)
     coarse = _ops.subsample(medium, s.coarse_points, rng)
     final = _ops.subsample(points, s.final_points, rng)
-    return _Side(medium, coarse, final, cKDTree(medium), NearestField(medium, tau))
+    return _Side(medium, coarse, final, NearestIndex(medium), NearestField(medium, tau))
 
 
 def _gt_side(gt: np.ndarray, s: AlignSettings):
     """(GT side, open3d clouds of its medium and final sets, KD-tree of all GT points): the same for every prediction
     aligned to this GT with these settings, so built once per process (``eval.gtcache.memo``)."""
-    from scipy.spatial import cKDTree
-
     from svrbench.bench.eval.gtcache import array_key, memo
 
     def build():
         side = _side(gt, s, s.coarse_threshold, 1)
-        return side, _ops._pcd(side.medium), _ops._pcd(side.final), cKDTree(gt)
+        return side, _ops._pcd(side.medium), _ops._pcd(side.final), NearestIndex(gt)
 
     key = (array_key(gt), s.medium_points, s.coarse_points, s.final_points, s.coarse_threshold, s.seed)
     return memo("align-gt", key, build)
@@ -419,8 +414,6 @@ def naive_grid_align(pred_points: np.ndarray, gt_points: np.ndarray, scales: tup
     ``scales``/``yaw_step_deg`` override those of ``settings`` (default :class:`AlignSettings`);
     ICP and scoring use up to ``settings.final_points`` points of each set, no coarse pruning.
     """
-    from scipy.spatial import cKDTree
-
     s = settings or AlignSettings()
     over = {k: v for k, v in (("scales", scales), ("yaw_step_deg", yaw_step_deg)) if v is not None}
     if over:
@@ -429,7 +422,7 @@ def naive_grid_align(pred_points: np.ndarray, gt_points: np.ndarray, scales: tup
     gt = _check_points(gt_points, "gt points")
     rng = np.random.default_rng(s.seed)
     pred_f, gt_f = _ops.subsample(pred, s.final_points, rng), _ops.subsample(gt, s.final_points, rng)
-    tree_p, tree_g = cKDTree(pred_f), cKDTree(gt_f)
+    tree_p, tree_g = NearestIndex(pred_f), NearestIndex(gt_f)
     gt_pcd = _ops._pcd(gt_f)
     grid = _grid(s)
     c_pred, c_gt = pred.mean(0), gt.mean(0)
@@ -441,4 +434,4 @@ def naive_grid_align(pred_points: np.ndarray, gt_points: np.ndarray, scales: tup
                                                                          s.inlier_threshold))
         if val > best_val:
             best, best_val = mat, val
-    return _finish(best, pred, cKDTree(gt), s.inlier_threshold, len(grid), len(grid))
+    return _finish(best, pred, NearestIndex(gt), s.inlier_threshold, len(grid), len(grid))

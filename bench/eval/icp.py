@@ -1,4 +1,4 @@
-"""Private helpers of :mod:`svrbench.bench.eval.align`: similarity matrices, KD-tree scores, guarded ICP.
+"""Private helpers of :mod:`svrbench.bench.eval.align`: similarity matrices, nearest-point scores, guarded ICP.
 
 All point arrays are (N,3) float64 in the canonical frame (+Y up). A similarity is a 4x4 matrix
 ``T`` with ``x' = T @ [x, 1]``, i.e. ``x' = s R x + t`` (R orthogonal, det -1 for a mirror).
@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 
 from svrbench.bench.core.similarity import MIRROR_X, Similarity
-from svrbench.bench.core.threads import query_workers
 
 
 def similarity(scale: float, yaw_deg: float, mirror: bool, src_centre: np.ndarray, dst_centre: np.ndarray) -> np.ndarray:
@@ -45,10 +44,9 @@ def subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarra
     return points[np.sort(rng.choice(len(points), size=n, replace=False))]
 
 
-def nn_dist(tree, query: np.ndarray, bound: float = np.inf) -> np.ndarray:
-    """Nearest-neighbour distances of ``query`` in a cKDTree; ``inf`` beyond ``bound``."""
-    d, _ = tree.query(query, k=1, distance_upper_bound=bound, workers=query_workers())
-    return d
+def nn_dist(index, query: np.ndarray) -> np.ndarray:
+    """Nearest-neighbour distances of ``query`` in a :class:`~svrbench.metrics.nearest.NearestIndex`."""
+    return index.distances(query)
 
 
 def coarse_scores(matrices: np.ndarray, pred_q: np.ndarray, gt_q: np.ndarray, pred_field, gt_field,

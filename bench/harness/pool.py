@@ -15,8 +15,8 @@ a replacement worker. External commands run in their own sessions (``methods.ext
 with the worker (parent-death signal); each worker is its own process group and a child subreaper and
 watches the driver, so workers die with the driver, even after ``kill -9``. ``max_tasks`` recycles a
 worker after that many tasks (None: never). ``fn`` and tasks must be picklable. Each task runs with the
-driver's current ``SVRBENCH_*`` environment variables. Each worker gets ``cores // workers`` threads
-for its KD-tree queries and OpenMP libraries (:mod:`svrbench.bench.core.threads`).
+driver's current ``SVRBENCH_*`` environment variables. Each worker gets ``cores // workers`` OpenMP
+threads (:mod:`svrbench.bench.core.threads`).
 """
 
 from __future__ import annotations
