@@ -50,16 +50,19 @@ def _points(x, name: str) -> np.ndarray:
     return p
 
 
-def nn_distances(pred_points, gt_points) -> NNResult:
+def nn_distances(pred_points, gt_points, gt_index=None) -> NNResult:
     """Two-way nearest neighbours, pred (Np,3) <-> GT (Ng,3), exact (one :class:`NearestIndex` each).
 
-    Distances are in the units given (callers subtract the GT centre first so far-from-origin
-    coordinates lose no precision).
+    ``gt_index``: a :class:`NearestIndex` of exactly ``gt_points`` built earlier (shared by the methods of
+    an item), else one is built. Distances are in the units given (callers subtract the GT centre first so
+    far-from-origin coordinates lose no precision).
     """
     from svrbench.metrics.nearest import NearestIndex
 
     p, g = _points(pred_points, "pred_points"), _points(gt_points, "gt_points")
-    d_pg, i_pg = NearestIndex(g).query(p)
+    if gt_index is not None and len(gt_index) != len(g):
+        raise InputError("nn_distances", f"gt_index has {len(gt_index)} points, gt_points {len(g)}")
+    d_pg, i_pg = (gt_index or NearestIndex(g)).query(p)
     d_gp, i_gp = NearestIndex(p).query(g)
     return NNResult(d_pg, d_gp, i_pg, i_gp)
 

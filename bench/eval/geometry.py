@@ -66,7 +66,7 @@ def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, 
     out: dict = {m: None for m in GEOMETRY_METRICS}
     if not any(m != "volume_iou" for m in wanted):
         return out, {}
-    nn = M.nn_distances(pred_points, gt_points)
+    nn = M.nn_distances(pred_points, gt_points, gt_index=_gt_index(gt_points))
     if "accuracy" in wanted:
         out["accuracy"] = float(M.accuracy(nn))
     if "completeness" in wanted:
@@ -83,6 +83,18 @@ def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, 
     if "hausdorff" in wanted:
         out["hausdorff"] = float(M.hausdorff(nn))
     return out, summarize(nn.d_pred_to_gt, nn.d_gt_to_pred, spec.fscore_op, spec.fscore_on)
+
+
+def _gt_index(gt_points: np.ndarray):
+    """The GT points' nearest-neighbour index, built once per process for every method and protocol scoring
+    against the same points (``eval.gtcache.memo``, keyed by their content)."""
+    from svrbench.bench.eval.gtcache import array_key, memo
+    from svrbench.metrics.nearest import NearestIndex
+
+    g = np.asarray(gt_points)
+    if g.ndim != 2 or g.shape[1:] != (3,) or len(g) == 0 or not np.isfinite(g).all():
+        return None  # nn_distances reports the problem
+    return memo("nn-index", array_key(g), lambda: NearestIndex(g))
 
 
 def evaluate_files(pred_path: str | Path, gt_path: str | Path, protocol: Protocol, pred_frame: str = "y-up",

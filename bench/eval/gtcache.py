@@ -10,7 +10,8 @@
   atomically, read back bit-identically), so a later run, or another worker, samples nothing.
 
 - :func:`memo`: derived GT structures kept in this process by a content key (the alignment's GT side:
-  its subsamples, KD-trees and nearest-point field, :mod:`svrbench.bench.eval.align`), so the methods
+  its subsamples, KD-trees and nearest-point field, :mod:`svrbench.bench.eval.align`; the GT points'
+  nearest-neighbour index of the distance metrics, :mod:`svrbench.bench.eval.geometry`), so the methods
   of one item build them once.
 
 ``SVRBENCH_GT_CACHE=0`` turns all of it off (every call computes, nothing is read or written);

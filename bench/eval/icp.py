@@ -66,10 +66,10 @@ def coarse_scores(matrices: np.ndarray, pred_q: np.ndarray, gt_q: np.ndarray, pr
         scale = np.abs(np.linalg.det(lin)) ** (1.0 / 3.0)
         if gt_field.tau < tau * (1 - 1e-9) or pred_field.tau * scale.min() < tau * (1 - 1e-9):
             raise ValueError("coarse_scores: a field's truncation is below the score's")
-        fwd = np.einsum("kij,nj->kni", lin, pred_q) + t[:, None, :]
+        fwd = pred_q @ lin.transpose(0, 2, 1) + t[:, None, :]  # (K,N,3); matmul: ~5x einsum's speed here
         d_f = np.minimum(gt_field.distances(fwd.reshape(-1, 3)), tau).reshape(len(mats), -1)
         inv = np.linalg.inv(lin)
-        back = np.einsum("kij,knj->kni", inv, gt_q[None, :, :] - t[:, None, :])
+        back = (gt_q[None, :, :] - t[:, None, :]) @ inv.transpose(0, 2, 1)
         d_b = np.minimum(pred_field.distances(back.reshape(-1, 3)).reshape(len(mats), -1) * scale[:, None], tau)
         out[lo:lo + chunk] = 0.5 * (d_f.mean(1) + d_b.mean(1))
     return out
