@@ -40,9 +40,10 @@ def die_with_parent(sig: int = signal.SIGKILL) -> bool:
     return _prctl(_PR_SET_PDEATHSIG, int(sig))
 
 
-def become_subreaper() -> bool:
-    """Orphaned descendants of this process re-parent to it (not to init), so :func:`descendants` sees them."""
-    return _prctl(_PR_SET_CHILD_SUBREAPER, 1)
+def become_subreaper(enable: bool = True) -> bool:
+    """Orphaned descendants of this process re-parent to it (not to init), so :func:`descendants` sees them
+    (``enable=False``: no longer). True when set."""
+    return _prctl(_PR_SET_CHILD_SUBREAPER, int(bool(enable)))
 
 
 def start_time(pid: int) -> str | None:

@@ -3,7 +3,8 @@
 The local executors set ``OMP_NUM_THREADS`` in each worker to ``cores // workers`` (at least 1) unless the
 user set it, so two workers on two cores run two threads, not four spinning ones.
 Results do not depend on it (open3d's ICP gives bit-equal results at 1 and 2 threads; nearest-neighbour
-queries are exact).
+queries are exact). Not capped by it: open3d's nearest-neighbour search (``metrics.nearest``) runs on TBB,
+which uses every core the process may run on.
 """
 
 from __future__ import annotations

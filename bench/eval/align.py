@@ -40,8 +40,8 @@ from svrbench.bench.core.similarity import Similarity
 
 from svrbench.bench.eval import icp as _ops
 from svrbench.bench.eval._distfield import NearestField
-from svrbench.metrics.nearest import NearestIndex
 from svrbench.bench.eval.icp import angle_deg as _angle_deg, euler_rotation, so3_grid  # noqa: F401  (public here)
+from svrbench.metrics.nearest import NearestIndex
 
 CRITERIA = ("inliers", "fscore")
 MODES = ("yaw", "so3", "fixed")  # "none" = no [alignment] table

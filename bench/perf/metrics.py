@@ -45,26 +45,32 @@ def _ours(p: np.ndarray, g: np.ndarray, ts) -> tuple[float, list[float]]:
 
 
 def bench_overhead(repeats: int) -> list[str]:
+    """Ours vs a bare two-way cKDTree on the same 100k x 100k points: a prediction near the GT sphere, and one
+    off it (a smaller sphere inside: every query is ~0.1 from the other surface, cKDTree's slow case)."""
     rng = np.random.default_rng(0)
     x = rng.normal(size=(100_000, 3))
     g = 0.5 * x / np.linalg.norm(x, axis=1, keepdims=True)
-    p = g * 1.02 + rng.normal(scale=0.005, size=g.shape)
+    cases = {"near (1.02x scale + noise 0.005)": g * 1.02 + rng.normal(scale=0.005, size=g.shape),
+             "off the surface (0.8x scale, 0.1 inside)": g[rng.permutation(len(g))] * 0.8}
     ts = [0.01, 0.02, 0.05]
-    times = {"bare": [], "ours": []}
-    res = {}
-    for _ in range(repeats):
-        for name, fn in (("bare", _bare), ("ours", _ours)):  # interleaved: same load for both
-            t = time.perf_counter()
-            res[name] = fn(p, g, ts)
-            times[name].append(time.perf_counter() - t)
-    assert abs(res["bare"][0] - res["ours"][0]) < 1e-12 and np.allclose(res["bare"][1], res["ours"][1])
-    mb, mo = statistics.median(times["bare"]), statistics.median(times["ours"])
     lines = ["## 1. Chamfer-L1 + F-score (3 thresholds), 100k x 100k points", "",
-             f"{repeats} interleaved repeats; same points; results identical (checked).", "",
-             "| implementation | median s | min s | max s |", "|---|---|---|---|",
-             f"| bare scipy cKDTree, both ways (default build) | {mb:.3f} | {min(times['bare']):.3f} | {max(times['bare']):.3f} |",
-             f"| svrbench.metrics nn_distances + chamfer_l1 + fscore | {mo:.3f} | {min(times['ours']):.3f} | {max(times['ours']):.3f} |",
-             "", f"**ratio ours / bare = {mo / mb:.2f}x** (target <= 1.5x)", ""]
+             f"{repeats} interleaved repeats per case; same points; results identical (checked).", "",
+             "| prediction | implementation | median s | min s | max s |", "|---|---|---|---|---|"]
+    ratios = []
+    for case, p in cases.items():
+        times = {"bare": [], "ours": []}
+        res = {}
+        for _ in range(repeats):
+            for name, fn in (("bare", _bare), ("ours", _ours)):  # interleaved: same load for both
+                t = time.perf_counter()
+                res[name] = fn(p, g, ts)
+                times[name].append(time.perf_counter() - t)
+        assert res["bare"][0] == res["ours"][0] and np.allclose(res["bare"][1], res["ours"][1], rtol=1e-14, atol=0)
+        mb, mo = statistics.median(times["bare"]), statistics.median(times["ours"])
+        ratios.append(f"{case}: {mo / mb:.2f}x")
+        lines += [f"| {case} | bare scipy cKDTree, both ways (default build) | {mb:.3f} | {min(times['bare']):.3f} | {max(times['bare']):.3f} |",
+                  f"| {case} | svrbench.metrics nn_distances + chamfer_l1 + fscore | {mo:.3f} | {min(times['ours']):.3f} | {max(times['ours']):.3f} |"]
+    lines += ["", f"**ratio ours / bare: {'; '.join(ratios)}** (target <= 1.5x)", ""]
     print("\n".join(lines))
     return lines
 
