@@ -18,17 +18,10 @@ from pathlib import Path
 
 import pytest
 
+from hostile_kit import alive as _live
 from svrbench.bench.core import procs
 
 GRACE_S = 15.0
-
-
-def _live(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def _session_helper(pid: int) -> bool:
