@@ -5,7 +5,7 @@
 2. Error against run time of the sampled estimator: Chamfer-L1 and F-score@0.01/0.05 (GT centred,
    longest side 1) at 1k..1M samples against a 4M-sample reference, a few meshes, several seeds.
 
-    .venv/bin/python bench/perf/metrics.py [--quick] [--out bench/perf/results/metrics.md]
+    .venv/bin/python bench/perf/metrics.py [--quick | --overhead-only] [--out bench/perf/results/metrics.md]
 """
 
 from __future__ import annotations
@@ -147,7 +147,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, meshes, counts; 1M reference")
     ap.add_argument("--out", default=str(RESULTS / "metrics.md"))
+    ap.add_argument("--overhead-only", action="store_true", help="part 1 only (writes results/metrics_overhead.md)")
     args = ap.parse_args(argv)
+    if args.overhead_only:
+        (RESULTS / "metrics_overhead.md").write_text("\n".join(
+            ["# Geometry metrics: ours vs bare cKDTree", "", f"Command: `python bench/perf/metrics.py --overhead-only`; "
+             f"{platform.machine()}, {__import__('os').cpu_count()} cores; {time.strftime('%Y-%m-%d %H:%M')}", ""]
+            + bench_overhead(5)))
+        return 0
     if args.quick:
         repeats, counts, ref_n, seeds, nmesh = 3, [1_000, 3_000, 10_000, 30_000, 100_000], 1_000_000, (0, 1), 2
     else:
