@@ -12,6 +12,7 @@ import pytest
 
 from svrbench.bench.core.errors import InputError
 from hostile_kit import PY, TINY_PROTOCOL, ball, cli, one_error, outside, png_header, records, snapshot, write_run
+from hostile_kit import corpus_hygiene  # noqa: F401  (autouse: leftover processes, outside writes)
 
 
 @pytest.fixture(autouse=True)

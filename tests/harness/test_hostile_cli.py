@@ -14,6 +14,7 @@ import trimesh
 
 from svrbench.bench.core.errors import InputError
 from hostile_kit import SPECIAL, ball, one_error, outside, snapshot, special_file, write_run
+from hostile_kit import corpus_hygiene  # noqa: F401  (autouse: leftover processes, outside writes)
 
 
 @pytest.fixture(autouse=True)

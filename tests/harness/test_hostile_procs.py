@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from hostile_kit import PY, alive, wait_dead, write_run
+from hostile_kit import corpus_hygiene  # noqa: F401  (autouse: leftover processes, outside writes)
 
 
 @pytest.fixture(autouse=True)
