@@ -62,7 +62,7 @@ def nn_distances(pred_points, gt_points, gt_index=None) -> NNResult:
     p, g = _points(pred_points, "pred_points"), _points(gt_points, "gt_points")
     if gt_index is not None and len(gt_index) != len(g):
         raise InputError("nn_distances", f"gt_index has {len(gt_index)} points, gt_points {len(g)}")
-    d_pg, i_pg = (gt_index or NearestIndex(g)).query(p)
+    d_pg, i_pg = (gt_index if gt_index is not None else NearestIndex(g)).query(p)
     d_gp, i_gp = NearestIndex(p).query(g)
     return NNResult(d_pg, d_gp, i_pg, i_gp)
 

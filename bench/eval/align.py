@@ -271,7 +271,7 @@ def _grid(settings: AlignSettings) -> list[tuple[float, float, bool]]:
 def _finish(matrix: np.ndarray, pred: np.ndarray, gt_tree, threshold: float, candidates: int, icp_runs: int,
             mode: str = "yaw", icp_scale: bool = True) -> Alignment:
     scale, rot, t, mirror, yaw = _ops.decompose(matrix)
-    d = _ops.nn_dist(gt_tree, _ops.transform(matrix, pred))
+    d = gt_tree.distances(_ops.transform(matrix, pred))
     ro = lambda a: np.array(a, dtype=np.float64).copy()  # noqa: E731
     mats = [ro(rot), ro(t), ro(matrix)]
     for a in mats:

@@ -44,11 +44,6 @@ def subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarra
     return points[np.sort(rng.choice(len(points), size=n, replace=False))]
 
 
-def nn_dist(index, query: np.ndarray) -> np.ndarray:
-    """Nearest-neighbour distances of ``query`` in a :class:`~svrbench.metrics.nearest.NearestIndex`."""
-    return index.distances(query)
-
-
 def coarse_scores(matrices: np.ndarray, pred_q: np.ndarray, gt_q: np.ndarray, pred_field, gt_field,
                   tau: float, chunk: int = 64) -> np.ndarray:
     """Truncated two-way mean NN distance (lower is better) of each candidate similarity (K,4,4).
@@ -81,10 +76,10 @@ def inlier_fractions(matrix: np.ndarray, pred: np.ndarray, gt: np.ndarray, pred_
 
     ``pred_tree`` must index ``pred`` and ``gt_tree`` must index ``gt`` (untransformed).
     """
-    d_f = nn_dist(gt_tree, transform(matrix, pred))
+    d_f = gt_tree.distances(transform(matrix, pred))
     scale = abs(float(np.linalg.det(matrix[:3, :3]))) ** (1.0 / 3.0)
     inv = np.linalg.inv(matrix)
-    d_b = nn_dist(pred_tree, transform(inv, gt)) * scale
+    d_b = pred_tree.distances(transform(inv, gt)) * scale
     return float(np.mean(d_f <= threshold)), float(np.mean(d_b <= threshold))
 
 

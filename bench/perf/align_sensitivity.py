@@ -24,7 +24,7 @@ from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS  # noqa: E402
+from _common import publish  # noqa: E402
 
 VARIANTS = {  # name -> AlignSettings fields replaced
     "top_k 4": {"top_k": 4},
@@ -102,10 +102,7 @@ def main(argv=None) -> int:
         lines.append(f"| {k} | {med:.0f} | {base_ms / med:.2f}x | {statistics.fmean(f[k]):.2f} | {statistics.fmean(d):+.2f} "
                      f"| {min(d):+.2f} | {max(d):+.2f} | {sum(abs(x) > 1 for x in d)} of {n} |")
     lines.append(f"- load average now: {open('/proc/loadavg').read().split()[:3]}")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / a.results).write_text(text)
+    publish(a.results, lines)
     return 0
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS  # noqa: E402
+from _common import publish  # noqa: E402
 
 METHODS = ("noisy", "yawed", "coarse")
 
@@ -203,10 +203,7 @@ def main(argv=None) -> int:
                      f"(Ray's overhead {(o['ray_s_per_task'] - o['pool_s_per_task']) * 1000:.1f} ms per task; "
                      f"cluster start {o['ray_init_s']:.1f} s)")
     lines.append(f"- load average now: {open('/proc/loadavg').read().split()[:3]}")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / a.results).write_text(text)
+    publish(a.results, lines)
     if not a.keep:
         shutil.rmtree(work, ignore_errors=True)
     return 0 if all(r["records"] != "DIFFERENT" for r in rows) else 1

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import REPO, RESULTS  # noqa: E402
+from _common import REPO, publish  # noqa: E402
 
 
 def comparable(out: Path) -> dict:
@@ -82,10 +82,7 @@ def main(argv=None) -> int:
             lines.append(f"- throughput while both ran: {first} {at_first[first] / at_first[e]:.2f}x {e}; "
                          f"wall {ends[e][0] / ends[first][0]:.2f}x ({e} ran alone for its last "
                          f"{ends[e][0] - ends[first][0]:.0f} s)")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "scaleout_pool.md").write_text(text)
+    publish("scaleout_pool.md", lines)
     return 0 if all(len(r) == len(ref) and r == ref for r in recs.values()) else 1
 
 

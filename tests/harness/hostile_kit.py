@@ -181,11 +181,15 @@ def wait_dead(pid: int, seconds: float = 10.0) -> bool:
 GRACE_S = 15.0
 
 
-def _session_helper(pid: int) -> bool:
+def _cmdline(pid: int) -> bytes:
     try:
-        cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
-        return False
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
+    except OSError:  # gone meanwhile
+        return b""
+
+
+def _session_helper(pid: int) -> bool:
+    cmd = _cmdline(pid)
     return b"forkserver" in cmd or b"resource_tracker" in cmd
 
 
@@ -215,7 +219,7 @@ def corpus_hygiene(request, tmp_path):
     end = time.monotonic() + GRACE_S
     while (left := _left(before)) and time.monotonic() < end:
         time.sleep(0.1)
-    cmds = {p: Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ")[:200] for p in left if alive(p)}
+    cmds = {p: _cmdline(p)[:200] for p in left if alive(p)}
     for p in left:
         try:
             os.kill(p, signal.SIGKILL)
