@@ -134,8 +134,8 @@ def splat_mesh(points: np.ndarray, splat: float = 1e-4, seed: int = 0) -> tuple[
 
 def ball_pivot_mesh(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ball-pivoting surface of a point set (open3d); MethodFailed when it yields no triangle."""
-    import open3d as o3d
-
+    from svrbench.bench.core.threads import import_open3d
+    o3d = import_open3d()
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
     pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
     pc.orient_normals_consistent_tangent_plane(16)

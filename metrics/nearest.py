@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from svrbench.bench.core.threads import import_open3d
+
 
 class NearestIndex:
     """Nearest-neighbour queries against ``points`` (N,3) float64, N >= 1, in their own units."""
 
     def __init__(self, points: np.ndarray):
-        import open3d as o3d
-
+        o3d = import_open3d()
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self._nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor.from_numpy(self.points))
         if not self._nns.knn_index():
@@ -29,8 +30,7 @@ class NearestIndex:
 
     def query(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(distances (M,) float64, indices (M,) int64) of each query's nearest indexed point."""
-        import open3d as o3d
-
+        o3d = import_open3d()
         q = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
         if len(q) == 0:
             return np.zeros(0), np.zeros(0, dtype=np.int64)

@@ -1,15 +1,21 @@
-"""How many CPU threads one process's own parallel loops use (OpenMP libraries: open3d's ICP, torch).
+"""How many CPU threads one process's own parallel code uses: its thread budget.
 
-The local executors set ``OMP_NUM_THREADS`` in each worker to ``cores // workers`` (at least 1) unless the
-user set it, so two workers on two cores run two threads, not four spinning ones.
-Results do not depend on it (open3d's ICP gives bit-equal results at 1 and 2 threads; nearest-neighbour
-queries are exact). Not capped by it: open3d's nearest-neighbour search (``metrics.nearest``) runs on TBB,
-which uses every core the process may run on.
+The budget is ``OMP_NUM_THREADS``. The local executors set it in each worker to ``cores // workers`` (at
+least 1) unless the user set it, so two workers on two cores run two threads, not four spinning ones. It
+caps every thread pool svrbench's work runs on:
+- OpenMP (open3d's ICP, torch) reads the variable itself;
+- TBB (open3d's nearest-neighbour search, ``metrics.nearest``): :func:`import_open3d` applies it;
+- drjit's pool (mitsuba's LLVM renders): :func:`cap_drjit`, called by ``render.variant.set_variant``.
+With no budget set (one process, e.g. ``--inline`` or ``svrbench render``) each library uses every core.
+Results do not depend on it: open3d's ICP is bit-equal at 1 and 2 threads, nearest-neighbour queries are
+exact, and mitsuba's samples are indexed by pixel and sample, not by thread (``tests/core/test_threads.py``).
 """
 
 from __future__ import annotations
 
 import os
+
+_capped: set[str] = set()
 
 
 def per_worker(workers: int) -> int:
@@ -18,5 +24,37 @@ def per_worker(workers: int) -> int:
 
 
 def limit(threads: int) -> None:
-    """Cap this process's OpenMP threads (call before importing open3d or torch), unless already set."""
+    """Set this process's budget (call before importing open3d, torch or mitsuba), unless already set."""
     os.environ.setdefault("OMP_NUM_THREADS", str(int(threads)))
+
+
+def budget() -> int | None:
+    """This process's thread budget: ``OMP_NUM_THREADS`` when it is a positive integer, else None."""
+    try:
+        n = int(os.environ.get("OMP_NUM_THREADS", ""))
+    except ValueError:
+        return None
+    return n if n >= 1 else None
+
+
+def import_open3d():
+    """The ``open3d`` module, its TBB pool capped to :func:`budget` (once per process)."""
+    import open3d as o3d
+
+    if "open3d" not in _capped:
+        _capped.add("open3d")
+        n = budget()
+        if n is not None and hasattr(o3d.utility, "set_max_threads"):  # open3d >= 0.20
+            o3d.utility.set_max_threads(n)
+    return o3d
+
+
+def cap_drjit() -> None:
+    """Cap drjit's thread pool (mitsuba's LLVM variant) to :func:`budget` (once per process)."""
+    if "drjit" not in _capped:
+        _capped.add("drjit")
+        n = budget()
+        if n is not None:
+            import drjit as dr
+
+            dr.set_thread_count(n)

@@ -2,7 +2,7 @@
 
 All point arrays are (N,3) float64 in the canonical frame (+Y up). A similarity is a 4x4 matrix
 ``T`` with ``x' = T @ [x, 1]``, i.e. ``x' = s R x + t`` (R orthogonal, det -1 for a mirror).
-open3d is imported inside :func:`icp` only.
+open3d is imported on first use (``bench.core.threads.import_open3d``).
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from svrbench.bench.core.similarity import MIRROR_X, Similarity
+from svrbench.bench.core.threads import import_open3d
 
 
 def similarity(scale: float, yaw_deg: float, mirror: bool, src_centre: np.ndarray, dst_centre: np.ndarray) -> np.ndarray:
@@ -94,8 +95,7 @@ ICP_MAX_RESCALE = 1.5
 
 
 def _pcd(points: np.ndarray):
-    import open3d as o3d
-
+    o3d = import_open3d()
     pcd = o3d.geometry.PointCloud()
     pcd.points = o3d.utility.Vector3dVector(np.ascontiguousarray(points, dtype=np.float64))
     return pcd
@@ -113,8 +113,7 @@ def icp(src: np.ndarray, dst, init: np.ndarray, threshold: float, max_iter: int,
     shrink the source into one part of the target, where every source point is an inlier; the
     starts come from a scale grid, so ICP only needs to refine the scale, not find it.)
     """
-    import open3d as o3d
-
+    o3d = import_open3d()
     reg = o3d.pipelines.registration
     target = dst if not isinstance(dst, np.ndarray) else _pcd(dst)
     try:

@@ -13,6 +13,7 @@ import subprocess
 import sys
 
 from svrbench.bench.core.errors import InputError
+from svrbench.bench.core.threads import cap_drjit
 
 VARIANTS = ("llvm_ad_rgb", "scalar_rgb")
 _PROBE = """
@@ -55,9 +56,11 @@ def choose_variant() -> str:
 
 
 def set_variant():
-    """Import mitsuba, set the chosen variant (once) and return the module."""
+    """Import mitsuba, set the chosen variant (once), cap drjit's threads to the process's budget
+    (``bench.core.threads``) and return the module."""
     import mitsuba as mi
 
+    cap_drjit()
     v = choose_variant()
     if mi.variant() != v:
         mi.set_variant(v)

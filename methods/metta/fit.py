@@ -52,8 +52,8 @@ def normalisation(vertices: np.ndarray, origin=None, extent: float = OFFICIAL_EX
 def signed_distance(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Signed distance (N,) of ``points`` to the mesh, negative inside."""
     try:
-        import open3d as o3d
-
+        from svrbench.bench.core.threads import import_open3d
+        o3d = import_open3d()
         scene = o3d.t.geometry.RaycastingScene()
         mesh = o3d.t.geometry.TriangleMesh()
         mesh.vertex.positions = o3d.core.Tensor(np.asarray(vertices, np.float32))
