@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from svrbench.bench.core.errors import InputError, MethodFailed
+from svrbench.bench.core.threads import import_open3d
 
 POINT_MODES = ("points", "mesh")
 _PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4", "uint": "u4",
@@ -134,7 +135,6 @@ def splat_mesh(points: np.ndarray, splat: float = 1e-4, seed: int = 0) -> tuple[
 
 def ball_pivot_mesh(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ball-pivoting surface of a point set (open3d); MethodFailed when it yields no triangle."""
-    from svrbench.bench.core.threads import import_open3d
     o3d = import_open3d()
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
     pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))

@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from svrbench.bench.core.threads import import_open3d
+
 TRAIN_TAG = int.from_bytes(hashlib.sha256(b"svrbench.methods.learned/train-split").digest()[:8], "little")
 DATA_VERSION = "1"
 
@@ -194,7 +196,6 @@ def grid_points(n: int, bounds: float) -> np.ndarray:
 def occupancy(vn: np.ndarray, f: np.ndarray, n: int, bounds: float, sub: int = 2) -> np.ndarray:
     """(n,n,n) uint8: how many of the ``sub``³ regularly spaced points of each voxel lie inside the
     closed mesh (open3d ray casting); count / sub³ is the soft target (thin parts keep some mass)."""
-    from svrbench.bench.core.threads import import_open3d
     o3d = import_open3d()
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(vn.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))

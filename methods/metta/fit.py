@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from svrbench.bench.core.threads import import_open3d
+
 OFFICIAL_EXTENT = 1.8
 
 
@@ -52,7 +54,6 @@ def normalisation(vertices: np.ndarray, origin=None, extent: float = OFFICIAL_EX
 def signed_distance(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Signed distance (N,) of ``points`` to the mesh, negative inside."""
     try:
-        from svrbench.bench.core.threads import import_open3d
         o3d = import_open3d()
         scene = o3d.t.geometry.RaycastingScene()
         mesh = o3d.t.geometry.TriangleMesh()
