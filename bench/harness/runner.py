@@ -42,6 +42,7 @@ class Task:
     input_hash: str = ""
     error: str | None = None  # the item's inputs cannot be read: every protocol fails with this text
     resources: dict = field(default_factory=dict)  # the method's requests ({"cpu", "gpu", "ram_gb"}), for Ray
+    version: str = ""  # MethodInfo.version, built in the driver: part of every cache key of the task
 
 
 @dataclass
@@ -96,11 +97,13 @@ class Runner:
 
         self.registry = Registry()
         self.resources: dict[str, dict] = {}  # method label -> its resource requests (MethodInfo.resources)
+        self.versions: dict[str, str] = {}  # method label -> MethodInfo.version (code, preset and weights it names)
         for m in self.cfg.methods:
             if m.external is not None:
                 self.registry.register_external(m.id, dict(m.external))
             if check:  # fails early, with a did-you-mean, on unknown ids
-                self.resources[m.label] = dict(self.registry.get(m.id, **m.options).info().resources)
+                info = self.registry.get(m.id, **m.options).info()
+                self.resources[m.label], self.versions[m.label] = dict(info.resources), str(info.version)
 
     # ---- planning ------------------------------------------------------------------------------
     def _input_hash(self, item) -> str:
@@ -133,8 +136,9 @@ class Runner:
                 error, ih = str(e), digest(["unreadable", str(e)])
             for m in self.cfg.methods:
                 keys, todo = {}, []
+                version = self.versions.get(m.label, "")
                 for pn in self.protocols:
-                    key = digest([m.fingerprint(), cfg_hash, ih, pn, self.protocol_hash[pn]])
+                    key = digest([m.fingerprint(), version, cfg_hash, ih, pn, self.protocol_hash[pn]])
                     keys[pn] = key
                     old = Record.load(self.store.record(m.label, pn, item.id))
                     done = (old is not None and old.key == key and not self.force and error is None
@@ -144,7 +148,7 @@ class Runner:
                     else:
                         todo.append(pn)
                 if todo:
-                    tasks.append(Task(m, item, tuple(todo), keys, ih, error, self.resources.get(m.label, {})))
+                    tasks.append(Task(m, item, tuple(todo), keys, ih, error, self.resources.get(m.label, {}), version))
         return tasks, cached
 
     # ---- execution -----------------------------------------------------------------------------
@@ -237,7 +241,7 @@ class Runner:
         from svrbench.methods.base import MethodContext
 
         work = run_path(self.out, "work", task.method.label, task.item.id)
-        rkey = digest([task.method.fingerprint(), self.cfg.seed, task.input_hash])
+        rkey = digest([task.method.fingerprint(), task.version, self.cfg.seed, task.input_hash])
         cached = ReconstructionInfo.load(work / "reconstruction.json")
         if cached is not None and cached.key == rkey and Path(cached.mesh_path).exists():
             return cached

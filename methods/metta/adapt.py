@@ -12,8 +12,13 @@ a loss term that is not finite skips that step; ``max_bad_steps`` consecutive on
 (naming the term); non-finite parameters after a step fail it; an extracted surface with no
 faces, or one not seen by the reference camera, fails it ("surface lost"); one with more than
 ``max_face_growth`` times the first iteration's faces and more than :data:`FOAM_FRACTION` of the grid's
-tets fails it ("surface exploded": the SDF turned to foam, sign changes in most tets; seen with the
-degraded-views prior on 3 of 29 synthetic objects, 176-196k faces on the 32 grid).
+tets is foam (the SDF's sign changes in most tets; seen with the degraded-views prior on 3 of 29
+synthetic objects, 100-196k faces on the 32 grid). Foam is recovered from up to ``foam_retries``
+times (svrbench, not official): the nets, the camera, the optimisers and the prior's random state
+go back to a checkpoint taken every :data:`CHECKPOINT_EVERY` iterations at least that many
+iterations before, and the geometry step is multiplied by ``foam_lr_factor``. A run that never
+turns to foam computes exactly what it would without the checkpoints. Past the retries the item
+fails ("surface exploded").
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from .losses import LossWeights, assemble, mask_l1, photo_l1
 from .tets import tet_grid
 
 FOAM_FRACTION = 0.3  # faces per tet above which a surface is foam (the largest sane one seen, a mug: 0.26)
+CHECKPOINT_EVERY = 10  # iterations between the checkpoints a foam recovery goes back to
 
 
 def srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
@@ -127,6 +133,30 @@ class AdaptResult:
     skipped_steps: int = 0
     radius_pre: dict = field(default_factory=dict)
     sec_per_iter: float = 0.0
+    recoveries: list = field(default_factory=list)  # one dict per foam recovery (iteration, faces, back to, step)
+    steps: int = 0  # optimisation steps taken, the ones a recovery went back over included
+
+
+@dataclass
+class _Checkpoint:
+    iteration: int
+    state: dict
+
+
+def _save(it: int, modules: dict, generator) -> _Checkpoint:
+    import copy
+
+    state = {k: copy.deepcopy(m.state_dict()) for k, m in modules.items()}
+    if generator is not None:
+        state["generator"] = generator.get_state()
+    return _Checkpoint(it, state)
+
+
+def _restore(ck: _Checkpoint, modules: dict, generator) -> None:
+    for k, m in modules.items():
+        m.load_state_dict(ck.state[k])
+    if generator is not None:
+        generator.set_state(ck.state["generator"])
 
 
 def pre_optimise_radius(scene: Scene, ref_mask: torch.Tensor, cfg: dict) -> dict:
@@ -195,72 +225,98 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
     t0, bad, it = time.perf_counter(), 0, 0
     t_origin = t0 if t_origin is None else t_origin
     budget = float(o["time_budget_s"])
-    from svrbench.bench.core.progress import progress
+    from svrbench.bench.core.progress import Progress
 
     growth, faces0 = float(o["max_face_growth"]), None
-    for it in progress(range(n_iter), "metta adapt", n_iter, unit="it", every=0):  # a bar on a TTY, else one line
-        if it == drop_at:
-            for g in opt_geo.param_groups:
-                g["lr"] = o["geo_lr"] * o["geo_lr_drop"]
-        current = scene.surface()
-        sdf, verts, faces = current
-        if faces.shape[0] == 0:
-            raise MethodFailed(f"metta: surface lost at iteration {it} (the SDF has no zero crossing in the grid)")
-        faces0 = faces0 or int(faces.shape[0])
-        if growth > 0 and faces.shape[0] > max(growth * faces0, FOAM_FRACTION * scene.grid.tets.shape[0]):
-            raise MethodFailed(f"metta: surface exploded at iteration {it} ({faces.shape[0]} faces, "
-                               f"{faces.shape[0] / faces0:.1f}x the first iteration's {faces0}: the SDF turned to foam)")
-        out = scene.render(verts, faces, vc(), size, color_space)
-        if not bool(out["raster"].valid.any()):
-            raise MethodFailed(f"metta: surface lost at iteration {it} (nothing visible from the reference camera)")
-        terms = {"photo": photo_l1(out["rgb"], ref_rgb), "mask": mask_l1(out["mask"], ref_mask),
-                 "sdf": sdf_edge_reg(sdf, scene.grid.edges)}
-        if w.laplacian_weight(it, n_iter) > 0:
-            terms["laplacian"] = laplacian_loss(verts, faces, w.laplacian_kind)
-        if prior is not None and w.prior > 0:
-            cams = prior.views(vc, int(o["novel_views"]), generator)
-            terms["prior"] = prior.loss(render_fn, reference, cams, it)
-        total, vals, weights = assemble(terms, w, it, n_iter)
-        for o_ in (opt_geo, opt_tex, opt_cam):
-            o_.zero_grad(set_to_none=True)
-        nonfinite = [k for k, v in vals.items() if not math.isfinite(v)]
-        if nonfinite or not torch.isfinite(total):
-            bad += 1
-            res.skipped_steps += 1
-            if bad >= int(o["max_bad_steps"]):
-                raise MethodFailed(f"metta: loss term(s) {', '.join(nonfinite) or 'total'} not finite for {bad} "
-                                   f"consecutive iterations (last at iteration {it})")
-            continue
-        bad = 0
-        total.backward()
-        for g in groups:
-            gs = [p for p in g if p.grad is not None]
-            if gs:
-                for p in gs:  # a non-finite gradient entry is zeroed, as the official nan_to_num on SDS grads
-                    torch.nan_to_num_(p.grad, nan=0.0, posinf=0.0, neginf=0.0)
-                torch.nn.utils.clip_grad_norm_(gs, o["grad_clip"])
-        opt_geo.step()
-        opt_tex.step()
-        opt_cam.step()
-        with torch.no_grad():
-            vc.elevation.clamp_(-89.0, 89.0)
-            vc.radius.clamp_(min=1e-2)
-        if not all(bool(torch.isfinite(p).all()) for g in groups for p in g):
-            raise MethodFailed(f"metta: parameters became non-finite at iteration {it}")
-        elapsed = time.perf_counter() - t0
-        over = budget > 0 and time.perf_counter() - t_origin > budget
-        last = it == n_iter - 1 or over
-        if it % max(int(o["trace_every"]), 1) == 0 or last:
-            row = TraceRow(it, elapsed, vals, {k: float(v) for k, v in weights.items()},
-                           {k: float(getattr(vc, k).detach()) for k in ("elevation", "azimuth", "radius")})
-            if snapshot is not None:
-                row.mesh_path = snapshot(it, verts.detach().cpu().numpy(), faces.cpu().numpy())
-            res.trace.append(row)
-        if over and it < n_iter - 1:
-            res.stopped = f"time budget {budget:.0f} s reached after {it + 1} iterations"
-            break
-    res.iterations = it + 1
-    res.sec_per_iter = (time.perf_counter() - t0) / max(res.iterations, 1)
+    retries, lr_factor, geo_scale = int(o["foam_retries"]), float(o["foam_lr_factor"]), 1.0
+    state = {"geometry": scene.geometry, "texture": scene.texture, "vcam": vc, "opt_geo": opt_geo,
+             "opt_tex": opt_tex, "opt_cam": opt_cam}
+    checkpoints: list[_Checkpoint] = []
+    it, steps = 0, 0
+    with Progress(n_iter, "metta adapt", unit="it", every=0) as bar:  # a bar on a TTY, else one line
+        while it < n_iter:
+            if it == drop_at:
+                for g in opt_geo.param_groups:
+                    g["lr"] = o["geo_lr"] * geo_scale * o["geo_lr_drop"]
+            current = scene.surface()
+            sdf, verts, faces = current
+            if faces.shape[0] == 0:
+                raise MethodFailed(f"metta: surface lost at iteration {it} (the SDF has no zero crossing in the grid)")
+            faces0 = faces0 or int(faces.shape[0])
+            if growth > 0 and faces.shape[0] > max(growth * faces0, FOAM_FRACTION * scene.grid.tets.shape[0]):
+                what = (f"{faces.shape[0]} faces, {faces.shape[0] / faces0:.1f}x the first iteration's {faces0}: "
+                        "the SDF turned to foam")
+                if len(res.recoveries) >= retries or not checkpoints:
+                    tried = f"; {len(res.recoveries)} recoveries tried" if res.recoveries else ""
+                    raise MethodFailed(f"metta: surface exploded at iteration {it} ({what}{tried})")
+                ck = next((c for c in reversed(checkpoints) if c.iteration <= it - CHECKPOINT_EVERY), checkpoints[0])
+                _restore(ck, state, generator)
+                checkpoints = [c for c in checkpoints if c.iteration <= ck.iteration]
+                geo_scale *= lr_factor
+                for g in opt_geo.param_groups:
+                    g["lr"] = o["geo_lr"] * geo_scale * (o["geo_lr_drop"] if ck.iteration >= drop_at else 1.0)
+                res.recoveries.append({"iteration": it, "faces": int(faces.shape[0]), "back_to": ck.iteration,
+                                       "geo_lr": float(opt_geo.param_groups[0]["lr"])})
+                res.trace = [r for r in res.trace if r.iteration < ck.iteration]
+                it = ck.iteration
+                continue
+            if retries > 0 and it % CHECKPOINT_EVERY == 0 and (not checkpoints or checkpoints[-1].iteration < it):
+                checkpoints = checkpoints[-1:] + [_save(it, state, generator)]
+            out = scene.render(verts, faces, vc(), size, color_space)
+            if not bool(out["raster"].valid.any()):
+                raise MethodFailed(f"metta: surface lost at iteration {it} (nothing visible from the reference camera)")
+            terms = {"photo": photo_l1(out["rgb"], ref_rgb), "mask": mask_l1(out["mask"], ref_mask),
+                     "sdf": sdf_edge_reg(sdf, scene.grid.edges)}
+            if w.laplacian_weight(it, n_iter) > 0:
+                terms["laplacian"] = laplacian_loss(verts, faces, w.laplacian_kind)
+            if prior is not None and w.prior > 0:
+                cams = prior.views(vc, int(o["novel_views"]), generator)
+                terms["prior"] = prior.loss(render_fn, reference, cams, it)
+            total, vals, weights = assemble(terms, w, it, n_iter)
+            for o_ in (opt_geo, opt_tex, opt_cam):
+                o_.zero_grad(set_to_none=True)
+            nonfinite = [k for k, v in vals.items() if not math.isfinite(v)]
+            if nonfinite or not torch.isfinite(total):
+                bad += 1
+                res.skipped_steps += 1
+                if bad >= int(o["max_bad_steps"]):
+                    raise MethodFailed(f"metta: loss term(s) {', '.join(nonfinite) or 'total'} not finite for {bad} "
+                                       f"consecutive iterations (last at iteration {it})")
+                it, steps = it + 1, steps + 1
+                bar.step(str(it), n=max(it - bar.done, 0))  # replayed iterations count once
+                continue
+            bad = 0
+            total.backward()
+            for g in groups:
+                gs = [p for p in g if p.grad is not None]
+                if gs:
+                    for p in gs:  # a non-finite gradient entry is zeroed, as the official nan_to_num on SDS grads
+                        torch.nan_to_num_(p.grad, nan=0.0, posinf=0.0, neginf=0.0)
+                    torch.nn.utils.clip_grad_norm_(gs, o["grad_clip"])
+            opt_geo.step()
+            opt_tex.step()
+            opt_cam.step()
+            with torch.no_grad():
+                vc.elevation.clamp_(-89.0, 89.0)
+                vc.radius.clamp_(min=1e-2)
+            if not all(bool(torch.isfinite(p).all()) for g in groups for p in g):
+                raise MethodFailed(f"metta: parameters became non-finite at iteration {it}")
+            elapsed = time.perf_counter() - t0
+            over = budget > 0 and time.perf_counter() - t_origin > budget
+            last = it == n_iter - 1 or over
+            if it % max(int(o["trace_every"]), 1) == 0 or last:
+                row = TraceRow(it, elapsed, vals, {k: float(v) for k, v in weights.items()},
+                               {k: float(getattr(vc, k).detach()) for k in ("elevation", "azimuth", "radius")})
+                if snapshot is not None:
+                    row.mesh_path = snapshot(it, verts.detach().cpu().numpy(), faces.cpu().numpy())
+                res.trace.append(row)
+            it, steps = it + 1, steps + 1
+            bar.step(str(it), n=max(it - bar.done, 0))
+            if over and it < n_iter:
+                res.stopped = f"time budget {budget:.0f} s reached after {it} iterations"
+                break
+    res.iterations, res.steps = it, steps
+    res.sec_per_iter = (time.perf_counter() - t0) / max(steps, 1)
     with torch.no_grad():
         _, verts, faces = scene.surface()
     if faces.shape[0] == 0:

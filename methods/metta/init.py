@@ -192,6 +192,16 @@ class MethodInit:
         self.method_id, self.options = str(method_id), dict(method_options or {})
         default_registry().entry(self.method_id)  # unknown id -> InputError now, not per item
         self.needs_gt = False
+        self._version: str | None = None
+
+    @property
+    def version(self) -> str:
+        """The init method's ``MethodInfo.version`` (built once, on first use)."""
+        if self._version is None:
+            from ..registry import get_method
+
+            self._version = str(get_method(self.method_id, **self.options).info().version)
+        return self._version
 
     def predict(self, view, workdir, context) -> InitialPrediction:
         from ..registry import get_method

@@ -43,7 +43,18 @@ VARIANTS = {  # id -> (prior name, prior options, needs GT)
     "metta-views-degraded": ("views", {"mode": "degraded"}, True),
     "metta-noprior": ("none", {}, False),
 }
-VERSION = "1"
+VERSION = "2"  # bump when this code computes a reconstruction differently: cached runs recompute
+
+
+def settings_version(cfg: Mapping, init) -> str:
+    """``VERSION+<12 hex>``: a digest of the resolved preset (after overrides; not its path or description)
+    and, for a method init, of that method's own version, so an edited preset or retrained init weights
+    change every cache key of the run."""
+    from svrbench.bench.core.jsonio import digest
+
+    settings = {k: ({kk: vv for kk, vv in v.items() if kk not in ("source", "description")} if k == "meta" else v)
+                for k, v in cfg.items()}
+    return f"{VERSION}+{digest([settings, getattr(init, 'version', None)])[:12]}"
 
 
 class MettaMethod:
@@ -81,7 +92,7 @@ class MettaMethod:
     def info(self) -> MethodInfo:
         needs = ("mask", "camera") + (("gt_mesh",) if self.prior_needs_gt or self.init.needs_gt else ())
         gpu = 1 if self.cfg["meta"].get("device") == "cuda" else 0
-        return MethodInfo(id=self.id, version=VERSION, needs=needs, output_frame="y-up",
+        return MethodInfo(id=self.id, version=settings_version(self.cfg, self.init), needs=needs, output_frame="y-up",
                           resources={"gpu": gpu, "ram_gb": 4 if not gpu else 48},
                           description=f"MeTTA test-time adaptation, prior={self.prior_name}, init={self.init_name}, "
                                       f"preset={self.preset_name}")
@@ -213,7 +224,8 @@ class MettaMethod:
             "normalisation": {"origin": norm.origin.tolist(), "scale": norm.scale},
             "fit": {"mse": fit.mse, "sign_agreement": fit.sign_agreement, "steps": fit.steps},
             "radius_pre": radius_pre, "iterations": res.iterations, "stopped": res.stopped,
-            "skipped_steps": res.skipped_steps, "sec_per_iter": res.sec_per_iter,
+            "skipped_steps": res.skipped_steps, "sec_per_iter": res.sec_per_iter, "steps": res.steps,
+            "foam_recoveries": res.recoveries,
             "trace": [{"iteration": t.iteration, "elapsed_s": t.elapsed_s, "losses": t.losses, "weights": t.weights,
                        "camera": {**t.camera, "radius": t.camera["radius"] / norm.scale}, "mesh_path": t.mesh_path}
                       for t in res.trace],

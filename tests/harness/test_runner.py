@@ -140,6 +140,30 @@ def test_protocol_version_recomputes_only_its_records(tmp_path, capsys):
     assert all(r["protocol"]["version"] == v + 1 for k, r in after.items() if k[1] == "mine")
 
 
+def test_method_version_is_part_of_the_cache_key(tmp_path, capsys, monkeypatch):
+    """A method whose ``info().version`` changed (its code, or a preset or weights its options name)
+    is recomputed, reconstruction included; the other methods' records stay cached."""
+    import dataclasses
+
+    import svrbench.methods.oracle as oracle
+
+    cfg = write_config(tmp_path, '[[methods]]\nid = "oracle"\n[[methods]]\nid = "ellipsoid"\n')
+    assert main(["run", cfg, "--quiet"]) == 0
+    out = tmp_path / "out"
+    before = records(out)
+    rkey = {p: json.loads(p.read_text())["key"] for p in (out / "work").rglob("reconstruction.json")}
+    assert len(rkey) == 4
+    monkeypatch.setattr(oracle, "SPEC", dataclasses.replace(oracle.SPEC, version=oracle.SPEC.version + ".changed"))
+    capsys.readouterr()
+    assert main(["run", cfg, "--quiet"]) == 0
+    assert "4 records planned, 2 cached" in capsys.readouterr().out
+    after = records(out)
+    for k, r in after.items():
+        assert (r["key"] != before[k]["key"]) == (k[0] == "oracle")
+    for p, key in rkey.items():  # the reconstruction too, not only the evaluation
+        assert (json.loads(p.read_text())["key"] != key) == ("oracle" in p.parts)
+
+
 def test_config_errors_name_the_key(tmp_path):
     with pytest.raises(InputError, match=r"c.toml: run.workers.*must be int"):
         parse_config({"run": {"workers": "two"}, "dataset": {"name": "synthetic"}, "methods": [{"id": "oracle"}]},

@@ -231,6 +231,32 @@ def test_registry_and_options():
         get_method("metta-noprior", overrides={"optim.iterations": "many"})
 
 
+def test_version_follows_the_resolved_preset_not_its_path(tmp_path):
+    """The version (part of every cache key) changes with a preset file's values and with overrides,
+    not with the file's path or description, and names a method init's own version."""
+    from svrbench.methods.metta.config import PRESET_DIR
+    from svrbench.methods.registry import get_method
+
+    text = (PRESET_DIR / "cpu.toml").read_text()
+    copy = tmp_path / "copy.toml"
+    copy.write_text(text.replace('description = "', 'description = "a copy: '))
+    edited = tmp_path / "edited.toml"
+    assert "geo_lr = 1e-2 " in text
+    edited.write_text(text.replace("geo_lr = 1e-2 ", "geo_lr = 3e-3 "))
+
+    def version(**kw):
+        return get_method("metta-noprior", init="ellipsoid", **kw).info().version
+
+    shipped = version()
+    assert shipped.startswith("2+") and len(shipped) == 14
+    assert version(preset=str(copy)) == shipped
+    assert version(preset=str(edited)) != shipped
+    assert version(preset=str(edited)) == version(overrides={"optim.geo_lr": 3e-3})
+    m = get_method("metta-noprior", init="method", init_options={"method_id": "ellipsoid"})
+    assert m.init.version == get_method("ellipsoid").info().version
+    assert m.info().version != shipped
+
+
 def test_zero123_without_weights_is_weights_unavailable(sphere_item, tmp_path):
     from svrbench.bench.core.errors import WeightsUnavailable
 
@@ -280,3 +306,55 @@ def test_a_surface_turned_to_foam_fails_with_a_reason(sphere_item, tmp_path, mon
         _run(view, tmp_path / "a", export_obj=False, overrides={"optim.max_face_growth": 0.5})
     rec = _run(view, tmp_path / "b", export_obj=False, overrides={"optim.max_face_growth": 0.0})
     _finite_result(rec)
+
+
+def test_foam_is_recovered_from_a_checkpoint(sphere_item, tmp_path, monkeypatch):
+    """A surface that turns to foam at iteration 12 sends the run back to its checkpoint at 0 with a
+    smaller geometry step. With the step unchanged (factor 1) the replay is exact: the nets, camera,
+    optimisers and the prior's random stream are restored, so the result equals a run that never
+    foamed; with foam_retries 0 the item fails as before."""
+    from svrbench.methods.metta import adapt
+
+    mesh, view, gt = sphere_item
+    orig = adapt.Scene.surface
+    calls = {"n": 0, "at": None}
+
+    def surface(self):
+        sdf, v, f = orig(self)
+        calls["n"] += 1
+        if calls["n"] == calls["at"]:
+            f = f.repeat(40, 1)  # 40x the faces: foam
+        return sdf, v, f
+
+    real_adapt = adapt.adapt
+
+    def counting_adapt(*a, **kw):
+        calls["n"], calls["at"] = 0, kw.pop("_foam_at", calls["at"])
+        return real_adapt(*a, **kw)
+
+    monkeypatch.setattr(adapt.Scene, "surface", surface)
+    monkeypatch.setattr(adapt, "adapt", counting_adapt)
+    ov = {"optim.iterations": 16, "optim.time_budget_s": 0.0}
+
+    def run(name, foam_at, **more):
+        calls["at"] = foam_at
+        return _run(view, tmp_path / name, "metta-views-oracle", gt=gt, export_obj=False, overrides={**ov, **more})
+
+    clean = run("clean", None)
+    assert clean.meta["foam_recoveries"] == [] and clean.meta["steps"] == 16
+    exact = run("exact", 13, **{"optim.foam_lr_factor": 1.0})  # the 13th surface is iteration 12's
+    assert exact.meta["foam_recoveries"] == [{"iteration": 12, "faces": exact.meta["foam_recoveries"][0]["faces"],
+                                               "back_to": 0, "geo_lr": clean.meta["config"]["optim"]["geo_lr"]}]
+    assert exact.meta["iterations"] == 16 and exact.meta["steps"] == 16 + 12
+    import trimesh
+
+    a, b = (trimesh.load(r.mesh_path, force="mesh") for r in (clean, exact))
+    assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
+    assert [t["iteration"] for t in exact.meta["trace"]] == [t["iteration"] for t in clean.meta["trace"]]
+    assert exact.camera.elevation == clean.camera.elevation
+    smaller = run("smaller", 13)
+    rec = smaller.meta["foam_recoveries"][0]
+    assert rec["geo_lr"] == pytest.approx(0.3 * clean.meta["config"]["optim"]["geo_lr"])
+    _finite_result(smaller)
+    with pytest.raises(MethodFailed, match=r"surface exploded at iteration 12 \(\d+ faces, [\d.]+x the first"):
+        run("off", 13, **{"optim.foam_retries": 0})
