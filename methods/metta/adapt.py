@@ -13,12 +13,12 @@ a loss term that is not finite skips that step; ``max_bad_steps`` consecutive on
 faces, or one not seen by the reference camera, fails it ("surface lost"); one with more than
 ``max_face_growth`` times the first iteration's faces and more than :data:`FOAM_FRACTION` of the grid's
 tets is foam (the SDF's sign changes in most tets; seen with the degraded-views prior on 3 of 29
-synthetic objects, 100-196k faces on the 32 grid). Foam is recovered from up to ``foam_retries``
-times (svrbench, not official): the nets, the camera, the optimisers and the prior's random state
-go back to a checkpoint taken every :data:`CHECKPOINT_EVERY` iterations at least that many
-iterations before, and the geometry step is multiplied by ``foam_lr_factor``. A run that never
-turns to foam computes exactly what it would without the checkpoints. Past the retries the item
-fails ("surface exploded").
+synthetic objects, 100-196k faces on the 32 grid). Foam restarts the adaptation up to
+``foam_retries`` times (svrbench, not official): the nets, the camera, the optimisers and the
+prior's random state go back to where iteration 0 found them and the geometry step is multiplied by
+``foam_lr_factor``. (Going back only 10-20 iterations was tried: the surface kept growing floaters
+at the smaller step.) A run that never turns to foam is unchanged. Past the retries the item fails
+("surface exploded").
 """
 
 from __future__ import annotations
@@ -39,7 +39,6 @@ from .losses import LossWeights, assemble, mask_l1, photo_l1
 from .tets import tet_grid
 
 FOAM_FRACTION = 0.3  # faces per tet above which a surface is foam (the largest sane one seen, a mug: 0.26)
-CHECKPOINT_EVERY = 10  # iterations between the checkpoints a foam recovery goes back to
 
 
 def srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
@@ -133,30 +132,25 @@ class AdaptResult:
     skipped_steps: int = 0
     radius_pre: dict = field(default_factory=dict)
     sec_per_iter: float = 0.0
-    recoveries: list = field(default_factory=list)  # one dict per foam recovery (iteration, faces, back to, step)
-    steps: int = 0  # optimisation steps taken, the ones a recovery went back over included
+    restarts: list = field(default_factory=list)  # one dict per foam restart (iteration, faces, the new geometry step)
+    steps: int = 0  # optimisation steps taken, the ones before a restart included
 
 
-@dataclass
-class _Checkpoint:
-    iteration: int
-    state: dict
-
-
-def _save(it: int, modules: dict, generator) -> _Checkpoint:
+def _save(modules: dict, generator) -> dict:
+    """A copy of the modules' and optimisers' state dicts and the generator's state."""
     import copy
 
     state = {k: copy.deepcopy(m.state_dict()) for k, m in modules.items()}
     if generator is not None:
         state["generator"] = generator.get_state()
-    return _Checkpoint(it, state)
+    return state
 
 
-def _restore(ck: _Checkpoint, modules: dict, generator) -> None:
+def _restore(state: dict, modules: dict, generator) -> None:
     for k, m in modules.items():
-        m.load_state_dict(ck.state[k])
+        m.load_state_dict(state[k])
     if generator is not None:
-        generator.set_state(ck.state["generator"])
+        generator.set_state(state["generator"])
 
 
 def pre_optimise_radius(scene: Scene, ref_mask: torch.Tensor, cfg: dict) -> dict:
@@ -229,9 +223,9 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
 
     growth, faces0 = float(o["max_face_growth"]), None
     retries, lr_factor, geo_scale = int(o["foam_retries"]), float(o["foam_lr_factor"]), 1.0
-    state = {"geometry": scene.geometry, "texture": scene.texture, "vcam": vc, "opt_geo": opt_geo,
-             "opt_tex": opt_tex, "opt_cam": opt_cam}
-    checkpoints: list[_Checkpoint] = []
+    modules = {"geometry": scene.geometry, "texture": scene.texture, "vcam": vc, "opt_geo": opt_geo,
+               "opt_tex": opt_tex, "opt_cam": opt_cam}
+    start = _save(modules, generator) if retries > 0 else None
     it, steps = 0, 0
     with Progress(n_iter, "metta adapt", unit="it", every=0) as bar:  # a bar on a TTY, else one line
         while it < n_iter:
@@ -246,22 +240,17 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
             if growth > 0 and faces.shape[0] > max(growth * faces0, FOAM_FRACTION * scene.grid.tets.shape[0]):
                 what = (f"{faces.shape[0]} faces, {faces.shape[0] / faces0:.1f}x the first iteration's {faces0}: "
                         "the SDF turned to foam")
-                if len(res.recoveries) >= retries or not checkpoints:
-                    tried = f"; {len(res.recoveries)} recoveries tried" if res.recoveries else ""
+                if len(res.restarts) >= retries:
+                    tried = f"; after {len(res.restarts)} restarts with smaller steps" if res.restarts else ""
                     raise MethodFailed(f"metta: surface exploded at iteration {it} ({what}{tried})")
-                ck = next((c for c in reversed(checkpoints) if c.iteration <= it - CHECKPOINT_EVERY), checkpoints[0])
-                _restore(ck, state, generator)
-                checkpoints = [c for c in checkpoints if c.iteration <= ck.iteration]
+                _restore(start, modules, generator)
                 geo_scale *= lr_factor
                 for g in opt_geo.param_groups:
-                    g["lr"] = o["geo_lr"] * geo_scale * (o["geo_lr_drop"] if ck.iteration >= drop_at else 1.0)
-                res.recoveries.append({"iteration": it, "faces": int(faces.shape[0]), "back_to": ck.iteration,
-                                       "geo_lr": float(opt_geo.param_groups[0]["lr"])})
-                res.trace = [r for r in res.trace if r.iteration < ck.iteration]
-                it = ck.iteration
+                    g["lr"] = o["geo_lr"] * geo_scale
+                res.restarts.append({"iteration": it, "faces": int(faces.shape[0]),
+                                     "geo_lr": float(opt_geo.param_groups[0]["lr"])})
+                res.trace, it, bad = [], 0, 0
                 continue
-            if retries > 0 and it % CHECKPOINT_EVERY == 0 and (not checkpoints or checkpoints[-1].iteration < it):
-                checkpoints = checkpoints[-1:] + [_save(it, state, generator)]
             out = scene.render(verts, faces, vc(), size, color_space)
             if not bool(out["raster"].valid.any()):
                 raise MethodFailed(f"metta: surface lost at iteration {it} (nothing visible from the reference camera)")

@@ -190,11 +190,11 @@ class MettaMethod:
         prior = self._prior(view, ctx, dev)
 
         trace_dir = workdir / "trace"
-        steps: list[TraceStep] = []
+        snapshots: dict[int, TraceStep] = {}  # by iteration: a foam restart writes them again
 
         def snapshot(it, v_n, faces):
             p = write_mesh_glb(trace_dir / f"iter_{it:05d}.glb", norm.to_world(v_n), faces)
-            steps.append(TraceStep(str(p), time.perf_counter() - t_start, f"iter {it}"))
+            snapshots[it] = TraceStep(str(p), time.perf_counter() - t_start, f"iter {it}")
             return str(p)
 
         cam0 = {"elevation": float(vcam.elevation.detach()), "azimuth": float(vcam.azimuth.detach()),
@@ -202,6 +202,7 @@ class MettaMethod:
         res = adapt(scene, ref_rgb, ref_mask, getattr(view, "color_space", "srgb"), prior, cfg, snapshot,
                     torch.Generator().manual_seed(int(ctx.seed)), t_start)
         sw.lap("adapt")
+        steps = [snapshots[t.iteration] for t in res.trace if t.iteration in snapshots]
         e = cfg["export"]
         if self.export_obj:
             files = export_textured(res.verts, res.faces, scene.texture.texture_at, workdir / "mesh", norm.to_world,
@@ -225,7 +226,7 @@ class MettaMethod:
             "fit": {"mse": fit.mse, "sign_agreement": fit.sign_agreement, "steps": fit.steps},
             "radius_pre": radius_pre, "iterations": res.iterations, "stopped": res.stopped,
             "skipped_steps": res.skipped_steps, "sec_per_iter": res.sec_per_iter, "steps": res.steps,
-            "foam_recoveries": res.recoveries,
+            "foam_restarts": res.restarts,
             "trace": [{"iteration": t.iteration, "elapsed_s": t.elapsed_s, "losses": t.losses, "weights": t.weights,
                        "camera": {**t.camera, "radius": t.camera["radius"] / norm.scale}, "mesh_path": t.mesh_path}
                       for t in res.trace],

@@ -308,8 +308,8 @@ def test_a_surface_turned_to_foam_fails_with_a_reason(sphere_item, tmp_path, mon
     _finite_result(rec)
 
 
-def test_foam_is_recovered_from_a_checkpoint(sphere_item, tmp_path, monkeypatch):
-    """A surface that turns to foam at iteration 12 sends the run back to its checkpoint at 0 with a
+def test_foam_restarts_the_adaptation_with_a_smaller_step(sphere_item, tmp_path, monkeypatch):
+    """A surface that turns to foam at iteration 12 restarts the adaptation from iteration 0 with a
     smaller geometry step. With the step unchanged (factor 1) the replay is exact: the nets, camera,
     optimisers and the prior's random stream are restored, so the result equals a run that never
     foamed; with foam_retries 0 the item fails as before."""
@@ -341,19 +341,20 @@ def test_foam_is_recovered_from_a_checkpoint(sphere_item, tmp_path, monkeypatch)
         return _run(view, tmp_path / name, "metta-views-oracle", gt=gt, export_obj=False, overrides={**ov, **more})
 
     clean = run("clean", None)
-    assert clean.meta["foam_recoveries"] == [] and clean.meta["steps"] == 16
+    assert clean.meta["foam_restarts"] == [] and clean.meta["steps"] == 16
     exact = run("exact", 13, **{"optim.foam_lr_factor": 1.0})  # the 13th surface is iteration 12's
-    assert exact.meta["foam_recoveries"] == [{"iteration": 12, "faces": exact.meta["foam_recoveries"][0]["faces"],
-                                               "back_to": 0, "geo_lr": clean.meta["config"]["optim"]["geo_lr"]}]
+    assert exact.meta["foam_restarts"] == [{"iteration": 12, "faces": exact.meta["foam_restarts"][0]["faces"],
+                                            "geo_lr": clean.meta["config"]["optim"]["geo_lr"]}]
     assert exact.meta["iterations"] == 16 and exact.meta["steps"] == 16 + 12
     import trimesh
 
     a, b = (trimesh.load(r.mesh_path, force="mesh") for r in (clean, exact))
     assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
     assert [t["iteration"] for t in exact.meta["trace"]] == [t["iteration"] for t in clean.meta["trace"]]
+    assert [t.label for t in exact.trace] == [t.label for t in clean.trace]  # each snapshot once
     assert exact.camera.elevation == clean.camera.elevation
     smaller = run("smaller", 13)
-    rec = smaller.meta["foam_recoveries"][0]
+    rec = smaller.meta["foam_restarts"][0]
     assert rec["geo_lr"] == pytest.approx(0.3 * clean.meta["config"]["optim"]["geo_lr"])
     _finite_result(smaller)
     with pytest.raises(MethodFailed, match=r"surface exploded at iteration 12 \(\d+ faces, [\d.]+x the first"):
