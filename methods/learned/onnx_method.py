@@ -60,8 +60,10 @@ def _session(spec: OnnxSpec):
         raise WeightsUnavailable(path, f"ONNX model file {path} not found (named by {spec.where})")
     if spec.sha256 is not None and _sha256(path) != spec.sha256.lower():
         raise InputError(path, f"sha256 differs from the one in {spec.where}; the file changed")
+    from svrbench.bench.core.threads import budget
+
     opts = ort.SessionOptions()
-    opts.intra_op_num_threads = 2
+    opts.intra_op_num_threads = budget() or 0  # 0: onnxruntime's default (every core)
     opts.inter_op_num_threads = 1
     opts.log_severity_level = 4
     try:

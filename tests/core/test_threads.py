@@ -1,5 +1,5 @@
 """The per-process thread budget (bench/core/threads.py): parsed from OMP_NUM_THREADS, applied to open3d's TBB
-pool and drjit's pool, and without effect on results (nearest neighbours, renders)."""
+pool, drjit's pool and onnxruntime's, and without effect on results (nearest neighbours, renders, ONNX outputs)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,3 +96,20 @@ def test_renders_do_not_depend_on_drjit_threads(tmp_path):
     assert one.rgb_linear.max() > 0
     for a, b in ((one.rgb_linear, many.rgb_linear), (one.alpha, many.alpha), (one.mask, many.mask)):
         assert np.array_equal(a, b)
+
+
+def test_the_onnx_session_takes_the_budget_and_its_outputs_do_not_depend_on_it(monkeypatch):
+    pytest.importorskip("onnxruntime")
+    import svrbench.methods.learned as learned
+    from svrbench.methods.learned.onnx_method import _session, load_spec
+
+    spec = load_spec(Path(learned.__file__).parent / "weights" / "occnet-procedural-ours.toml")
+    outs = {}
+    for n in (1, 2):
+        monkeypatch.setenv("OMP_NUM_THREADS", str(n))
+        sess, name, _ = _session(spec)
+        assert sess.get_session_options().intra_op_num_threads == n
+        shape = [d if isinstance(d, int) else 1 for d in sess.get_inputs()[0].shape]
+        x = np.random.default_rng(0).random(shape, dtype=np.float32)
+        outs[n] = sess.run(None, {name: x})
+    assert all(np.array_equal(a, b) for a, b in zip(outs[1], outs[2]))
