@@ -35,6 +35,7 @@ from svrbench.bench.core.memory import peak_rss_mb, reset_peak
 from svrbench.bench.core.timing import Stopwatch
 from svrbench.methods._output import write_mesh_glb
 from ..base import MethodContext, MethodInfo, Reconstruction, TraceStep
+from .spec import VERSION
 from svrbench.bench.core.errors import MethodFailed
 
 VARIANTS = {  # id -> (prior name, prior options, needs GT)
@@ -43,7 +44,6 @@ VARIANTS = {  # id -> (prior name, prior options, needs GT)
     "metta-views-degraded": ("views", {"mode": "degraded"}, True),
     "metta-noprior": ("none", {}, False),
 }
-VERSION = "2"  # bump when this code computes a reconstruction differently: cached runs recompute
 
 
 def settings_version(cfg: Mapping, init) -> str:

@@ -2,6 +2,9 @@
 
 from svrbench.methods.base import MethodSpec
 
+VERSION = "2"  # bump when the code computes a reconstruction differently; a built method's version is
+# VERSION+<digest of its resolved preset and init> (method.settings_version), so cached runs recompute
+
 _OPTIONS = {"preset": "cpu | official | a TOML path", "init": "stage-1 init kind or a registered method id",
             "init_options": "table for the init", "prior_options": "table for the prior",
             "overrides": "{'section.key': value} over the preset", "iterations": "optimisation steps",
@@ -12,6 +15,7 @@ _OPTIONS = {"preset": "cpu | official | a TOML path", "init": "stage-1 init kind
 
 def _variant(id: str, attr: str, description: str, stand_in: bool = False, gt: bool = False) -> MethodSpec:
     return MethodSpec(id=id, target=f"svrbench.methods.metta.method:{attr}", kind="published", stand_in=stand_in,
+                      version=VERSION,
                       description=description, needs=("mask", "camera") + (("gt_mesh",) if gt else ()),
                       resources={"gpu": 0, "ram_gb": 4}, options=_OPTIONS)
 

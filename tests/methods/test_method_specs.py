@@ -100,7 +100,8 @@ def test_info_is_the_spec(mid):
 @pytest.mark.parametrize("mid, options", [("metta-noprior", {}), ("external", {"command": ["x", "{out}"]})])
 def test_option_dependent_info_starts_from_the_spec(mid, options):
     info, spec = get_method(mid, **options).info(), SPECS[mid]
-    assert (info.version, info.needs, info.output_frame) == (spec.version, spec.needs, spec.output_frame)
+    assert info.version == spec.version or info.version.startswith(spec.version + "+")  # "+": what the options name
+    assert (info.needs, info.output_frame) == (spec.needs, spec.output_frame)
     assert dict(info.resources) == dict(spec.resources)
 
 
