@@ -364,15 +364,16 @@ def _side(points: np.ndarray, s: AlignSettings, tau: float, stream: int) -> _Sid
 
 def _gt_side(gt: np.ndarray, s: AlignSettings):
     """(GT side, open3d clouds of its medium and final sets, KD-tree of all GT points): the same for every prediction
-    aligned to this GT with these settings, so built once per process (``eval.gtcache.memo``)."""
-    from svrbench.bench.eval.gtcache import array_key, memo
+    aligned to this GT with these settings, so built once per process (``eval.gtcache.memo``; the last one is
+    the distance metrics' own index of these points, ``eval.gtcache.nn_index``)."""
+    from svrbench.bench.eval.gtcache import array_key, memo, nn_index
 
     def build():
         side = _side(gt, s, s.coarse_threshold, 1)
-        return side, _ops._pcd(side.medium), _ops._pcd(side.final), NearestIndex(gt)
+        return side, _ops._pcd(side.medium), _ops._pcd(side.final)
 
     key = (array_key(gt), s.medium_points, s.coarse_points, s.final_points, s.coarse_threshold, s.seed)
-    return memo("align-gt", key, build)
+    return (*memo("align-gt", key, build), nn_index(gt))
 
 
 def _so3_starts(s: AlignSettings, P: _Side, G: _Side, c_pred, c_gt) -> tuple[np.ndarray, int]:

@@ -88,13 +88,12 @@ def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, 
 def _gt_index(gt_points: np.ndarray):
     """The GT points' nearest-neighbour index, built once per process for every method and protocol scoring
     against the same points (``eval.gtcache.memo``, keyed by their content)."""
-    from svrbench.bench.eval.gtcache import array_key, memo
-    from svrbench.metrics.nearest import NearestIndex
+    from svrbench.bench.eval.gtcache import nn_index
 
     g = np.asarray(gt_points)
     if g.ndim != 2 or g.shape[1:] != (3,) or len(g) == 0 or not np.isfinite(g).all():
         return None  # nn_distances reports the problem
-    return memo("nn-index", array_key(g), lambda: NearestIndex(g))
+    return nn_index(g)
 
 
 def evaluate_files(pred_path: str | Path, gt_path: str | Path, protocol: Protocol, pred_frame: str = "y-up",

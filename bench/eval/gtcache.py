@@ -10,9 +10,9 @@
   atomically, read back bit-identically), so a later run, or another worker, samples nothing.
 
 - :func:`memo`: derived GT structures kept in this process by a content key (the alignment's GT side:
-  its subsamples, KD-trees and nearest-point field, :mod:`svrbench.bench.eval.align`; the GT points'
-  nearest-neighbour index of the distance metrics, :mod:`svrbench.bench.eval.geometry`), so the methods
-  of one item build them once.
+  its subsamples, KD-trees and nearest-point field, :mod:`svrbench.bench.eval.align`) and :func:`nn_index`,
+  the GT points' nearest-neighbour index that the distance metrics and the alignment both query, so the
+  methods of one item build them once.
 
 ``SVRBENCH_GT_CACHE=0`` turns all of it off (every call computes, nothing is read or written);
 ``SVRBENCH_GT_CACHE=memory`` keeps the in-memory part only. :data:`STATS` counts hits and misses.
@@ -104,6 +104,14 @@ def memo(kind: str, key, build):
     while len(_memo) > MAX_MEMO:
         _memo.popitem(last=False)
     return value
+
+
+def nn_index(points: np.ndarray):
+    """The :class:`~svrbench.metrics.nearest.NearestIndex` of ``points`` (N,3), built once per process for
+    everything that queries the same points (the distance metrics and the alignment's final inlier count)."""
+    from svrbench.metrics.nearest import NearestIndex
+
+    return memo("nn-index", array_key(points), lambda: NearestIndex(points))
 
 
 def _code_digest() -> str:

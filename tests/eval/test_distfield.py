@@ -62,7 +62,10 @@ def test_the_gt_side_is_built_once_and_changes_nothing(monkeypatch):
     monkeypatch.setenv(gtcache.ENV, "memory")
     gtcache.clear()
     shared = [align(p, gt, s).matrix for p in preds]
-    assert gtcache.STATS["memo_misses"] == 1 and gtcache.STATS["memo_hits"] == 1
+    # the GT side and the full GT's index, each built for the first prediction only
+    assert gtcache.STATS["memo_misses"] == 2 and gtcache.STATS["memo_hits"] == 2
+    gtcache.nn_index(gt)  # the distance metrics' index of these points is that same one
+    assert gtcache.STATS["memo_misses"] == 2 and gtcache.STATS["memo_hits"] == 3
     monkeypatch.setenv(gtcache.ENV, "0")
     alone = [align(p, gt, s).matrix for p in preds]
     for a, b in zip(shared, alone):
