@@ -328,8 +328,8 @@ def test_foam_restarts_the_adaptation_with_a_smaller_step(sphere_item, tmp_path,
 
     real_adapt = adapt.adapt
 
-    def counting_adapt(*a, **kw):
-        calls["n"], calls["at"] = 0, kw.pop("_foam_at", calls["at"])
+    def counting_adapt(*a, **kw):  # counts the surfaces of the adaptation loop only
+        calls["n"] = 0
         return real_adapt(*a, **kw)
 
     monkeypatch.setattr(adapt.Scene, "surface", surface)
