@@ -86,8 +86,8 @@ def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, 
 
 
 def _gt_index(gt_points: np.ndarray):
-    """The GT points' nearest-neighbour index, built once per process for every method and protocol scoring
-    against the same points (``eval.gtcache.memo``, keyed by their content)."""
+    """The GT points' nearest-neighbour index (``eval.gtcache.nn_index``: one per process for every method,
+    protocol and alignment querying the same points), or None for points that cannot be indexed."""
     from svrbench.bench.eval.gtcache import nn_index
 
     g = np.asarray(gt_points)

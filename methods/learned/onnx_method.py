@@ -40,6 +40,7 @@ import numpy as np
 
 from svrbench.bench.core.errors import InputError
 from svrbench.bench.core.errors import WeightsUnavailable
+from svrbench.bench.core.threads import budget
 
 from .onnx_spec import OnnxSpec, load_spec, parse_spec
 from .preprocess import crop_to_input, to_tensor
@@ -60,8 +61,6 @@ def _session(spec: OnnxSpec):
         raise WeightsUnavailable(path, f"ONNX model file {path} not found (named by {spec.where})")
     if spec.sha256 is not None and _sha256(path) != spec.sha256.lower():
         raise InputError(path, f"sha256 differs from the one in {spec.where}; the file changed")
-    from svrbench.bench.core.threads import budget
-
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = budget() or 0  # 0: onnxruntime's default (every core)
     opts.inter_op_num_threads = 1

@@ -216,7 +216,7 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
         reference = Reference(lin, ref_mask, vc)
 
     res = AdaptResult(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
-    t0, bad, it = time.perf_counter(), 0, 0
+    t0, bad = time.perf_counter(), 0
     t_origin = t0 if t_origin is None else t_origin
     budget = float(o["time_budget_s"])
     from svrbench.bench.core.progress import Progress

@@ -192,22 +192,24 @@ class MethodInit:
         self.method_id, self.options = str(method_id), dict(method_options or {})
         default_registry().entry(self.method_id)  # unknown id -> InputError now, not per item
         self.needs_gt = False
-        self._version: str | None = None
+        self._method = None
+
+    def method(self):
+        """The init method, built on first use and kept (its version and its prediction share one build)."""
+        if self._method is None:
+            from ..registry import get_method
+
+            self._method = get_method(self.method_id, **self.options)
+        return self._method
 
     @property
     def version(self) -> str:
-        """The init method's ``MethodInfo.version`` (built once, on first use)."""
-        if self._version is None:
-            from ..registry import get_method
-
-            self._version = str(get_method(self.method_id, **self.options).info().version)
-        return self._version
+        """The init method's ``MethodInfo.version``."""
+        return str(self.method().info().version)
 
     def predict(self, view, workdir, context) -> InitialPrediction:
-        from ..registry import get_method
-
         _, cam = _camera(view, f"metta init {self.method_id}")
-        m = get_method(self.method_id, **self.options)
+        m = self.method()
         if "gt_mesh" in m.info().needs:
             raise MethodFailed(f"metta init: method {self.method_id!r} needs the GT mesh; not allowed as an init")
         wd = Path(workdir) / "init"
