@@ -2,16 +2,15 @@
 mesh, and the similarity that takes it into the GT's frame as the protocol aligned it.
 
 The dataset is reopened from ``run.json``'s config (the same options the runner used); a method's mesh
-is ``work/<method>/<item>/<mesh file>`` (``reconstruction.json``). ``pred_to_gt`` (4,4) is rebuilt
-from the record: ``n_gt^-1 @ alignment.matrix @ n_pred`` with the protocol's normalisations of both meshes
-as loaded (the same composition as :func:`svrbench.bench.eval.geometry.evaluate_meshes`). Anything that
-cannot be found becomes a reason string, never an exception, so a report always renders.
+is ``work/<method>/<item>/<mesh file>`` (``reconstruction.json``), placed in the GT's frame by the
+record's stored ``placement.pred_to_gt`` (4,4; :class:`svrbench.bench.harness.records.Record`), the
+transform the evaluation scored: it is never rebuilt here. Anything that cannot be found becomes a
+reason string, never an exception, so a report always renders.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,8 @@ from svrbench.bench.core.errors import SvrbenchError
 @dataclass(frozen=True)
 class Placed:
     """A mesh file placed in the GT's canonical frame: ``path``, declared ``frame``, ``transform`` (4,4)
-    applied after loading; ``note`` says how it was placed (aligned under a protocol, or as written)."""
+    applied after loading (a record's stored ``pred_to_gt``, or the identity); ``note`` says how it was
+    placed (as scored under a protocol, or as written and why)."""
 
     path: Path
     frame: str
@@ -93,9 +93,10 @@ class RunMeshes:
         return Placed(Path(it.gt_path), it.gt_frame, np.eye(4), "ground truth"), ""
 
     # ---- predictions --------------------------------------------------------------------------
-    def prediction(self, method: str, item_id: str, record=None, protocol=None) -> tuple[Placed | None, str]:
-        """The method's mesh in the GT frame; ``record`` (a harness Record) and ``protocol`` (a Protocol)
-        give the alignment; without them (or for a protocol without alignment) the mesh is placed as written."""
+    def prediction(self, method: str, item_id: str, record=None) -> tuple[Placed | None, str]:
+        """The method's mesh placed as it was scored under ``record``'s protocol (a harness Record): by the
+        record's stored ``placement.pred_to_gt``, never recomputed; without a record, or one that stores
+        no placement (failed, or written before record schema 4: the note says to rerun), as written."""
         from svrbench.bench.harness.paths import run_path
         from svrbench.bench.harness.records import ReconstructionInfo
 
@@ -109,37 +110,22 @@ class RunMeshes:
         path = _resolve(self.run_dir, work, rec.mesh_path)
         if path is None:
             return None, f"mesh file {rec.mesh_path} not found"
-        if record is None or protocol is None or not record.alignment:
-            why = "as written (no alignment)" if protocol is None or protocol.alignment is None else \
-                f"as written ({record.status if record is not None else 'no record'} under {protocol.name})"
-            return Placed(path, rec.frame, np.eye(4), why), ""
-        gt, why = self.gt(item_id)
-        if gt is None:
-            return Placed(path, rec.frame, np.eye(4), f"as written ({why})"), ""
-        try:
-            m = pred_to_gt(str(path), rec.frame, str(gt.path), gt.frame, protocol, record.alignment["matrix"])
-        except (SvrbenchError, OSError, ValueError, KeyError, TypeError) as e:
-            return Placed(path, rec.frame, np.eye(4), f"as written (alignment not rebuilt: {e})"), ""
-        return Placed(path, rec.frame, m, f"aligned as under {protocol.name}"), ""
+        return placed_prediction(path, rec.frame, record), ""
 
 
-@lru_cache(maxsize=64)
-def _bounds(path: str, frame: str) -> np.ndarray:
-    from svrbench.bench.core.meshio import load_mesh
-
-    return load_mesh(path, frame).vertices
-
-
-def pred_to_gt(pred_path: str, pred_frame: str, gt_path: str, gt_frame: str, protocol, matrix) -> np.ndarray:
-    """(4,4): prediction as loaded -> GT as loaded, from the record's alignment ``matrix`` (normalised space)."""
-    from svrbench.bench.core.similarity import Similarity
-    from svrbench.bench.eval.normalize import normalization
-
-    nz = protocol.normalize
-    n_gt = normalization(_bounds(gt_path, gt_frame), nz.center, nz.scale, nz.size)
-    n_pred = n_gt if nz.apply == "gt" else normalization(_bounds(pred_path, pred_frame), nz.center, nz.scale, nz.size)
-    aligned = Similarity.from_matrix(np.asarray(matrix, float))
-    return (n_gt.similarity.inverse() @ aligned @ n_pred.similarity).matrix
+def placed_prediction(path: Path, frame: str, record) -> Placed:
+    """The mesh file ``path`` (declared ``frame``) placed by ``record``'s stored transform (see
+    :meth:`RunMeshes.prediction`); ``record`` None: as written."""
+    if record is None:
+        return Placed(path, frame, np.eye(4), "as written (no record)")
+    name = record.protocol.get("name", "?")
+    m = record.pred_to_gt()
+    if m is None:
+        why = f"{record.status} under {name}" if record.status != "ok" else \
+            f"under {name}: placement not stored; rerun"
+        return Placed(path, frame, np.eye(4), f"as written ({why})")
+    how = "aligned" if record.alignment else "placed"
+    return Placed(path, frame, m, f"{how} as scored under {name}")
 
 
 def apply(transform: np.ndarray, vertices: np.ndarray) -> np.ndarray:

@@ -1,7 +1,8 @@
 """The pages of ``svrbench report`` (see :mod:`svrbench.reports.site` for the layout): the index, one page
 per method and one per item, with thumbnails (:mod:`svrbench.reports.thumbs`) and the 3D viewer data
-(aligned meshes, decimated, in the GT's canonical frame: +Y up, shown as plotly (x, -z, y): a rotation,
-not a reflection, so handedness is kept and +Y points up on screen)."""
+(meshes decimated, each prediction placed by its record's stored ``pred_to_gt``, in the GT's canonical
+frame: +Y up, shown as plotly (x, -z, y): a rotation, not a reflection, so handedness is kept and +Y
+points up on screen)."""
 
 from __future__ import annotations
 
@@ -71,7 +72,7 @@ def _mesh_trace(placed, name: str, colour: str, opacity: float, visible: bool | 
             "lighting": {"ambient": 0.45, "diffuse": 0.7, "specular": 0.1}}
 
 
-def _convergence(run: Run, meshes, by, shown, protocols, counts, notes):
+def _convergence(run: Run, meshes, by, shown, counts, notes):
     """The estimator sweep on the first item with a GT and an ok prediction of a method that is not the oracle."""
     from svrbench.bench.core.meshio import load_mesh
     from svrbench.reports.convergence import sample_sweep
@@ -86,7 +87,7 @@ def _convergence(run: Run, meshes, by, shown, protocols, counts, notes):
             rec = by.get((m, item, shown)) if shown else None
             if rec is None or rec.status != "ok":
                 continue
-            placed, _ = meshes.prediction(m, item, _record(rec), protocols.get(shown))
+            placed, _ = meshes.prediction(m, item, _record(rec))
             if placed is None:
                 continue
             try:
@@ -172,7 +173,7 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
         row_specs = [("ground truth", gt, gt_why, "#777777")]  # its note: the reason when absent
         for m in methods:
             rec = by.get((m, item, shown)) if shown else None
-            placed, why = meshes.prediction(m, item, _record(rec), protocols.get(shown) if shown else None)
+            placed, why = meshes.prediction(m, item, _record(rec))
             row_specs.append((m, placed, why, colours[m]))
         vspecs, grid, traces = [], [], []
         if gt is not None and (renders or viewer):
@@ -245,7 +246,7 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
         try:
             from svrbench.reports.figures import write_figures
 
-            cv = _convergence(run, meshes, by, shown, protocols, convergence_counts, notes) if convergence_counts else None
+            cv = _convergence(run, meshes, by, shown, convergence_counts, notes) if convergence_counts else None
             figs = write_figures(run, per, out, cv)
         except ImportError as e:
             notes.append(f"figures left out: {e}")

@@ -47,6 +47,9 @@ class Row:
     approximate: bool = False
     paper: str | None = None
     trace: tuple[TracePoint, ...] = ()
+    aligned: bool = False  # the record carries an alignment (the protocol aligned this cell)
+    converged: bool | None = None  # alignment.converged; None: the record does not say
+    on_bound: bool | None = None  # alignment.on_bound (the fitted scale on a search bound); None: not said
 
     @property
     def run_time_s(self) -> float | None:
@@ -151,9 +154,15 @@ def _trace(raw: object) -> tuple[TracePoint, ...]:
     return tuple(out)
 
 
+def _flag(alignment: Mapping | None, key: str) -> bool | None:
+    v = alignment.get(key) if alignment else None
+    return v if isinstance(v, bool) else None
+
+
 def parse_record(data: object, path: Path) -> Row:
     """A :class:`Row` from decoded JSON (validated by ``Record.from_json``). Raises ValueError naming what is wrong."""
     rec = Record.from_json(data)
+    alignment = rec.alignment if isinstance(rec.alignment, Mapping) and rec.alignment else None
     return Row(
         path=path, method=rec.label, item=rec.item["id"], protocol=rec.protocol["name"], status=rec.status,
         metrics=flatten_metrics(rec.metrics),
@@ -165,6 +174,7 @@ def parse_record(data: object, path: Path) -> Row:
         approximate=bool(rec.protocol.get("approximate", False)),
         paper=rec.protocol.get("paper") if isinstance(rec.protocol.get("paper"), str) else None,
         trace=_trace(list(rec.trace)),
+        aligned=alignment is not None, converged=_flag(alignment, "converged"), on_bound=_flag(alignment, "on_bound"),
     )
 
 

@@ -4,7 +4,9 @@ Complete-set rule: a column (protocol P, metric m) averages only over the items 
 method that ran under P has a record with status ``ok`` and a non-null value of m; the other items
 are "missing", each with its reasons. Each cell is the mean with a bootstrap 95% interval
 (``svrbench.reports.stats``). PSNR ``inf`` (identical images) is capped at ``PSNR_CAP_DB``.
-Methods, protocols and columns come out in a fixed order, so tables are reproducible.
+Methods, protocols and columns come out in a fixed order, so tables are reproducible. Under a protocol
+that aligns, the notes count per method the alignments not certified converged and the scales on a
+search bound (``alignment.converged`` / ``alignment.on_bound``; a record without a flag is "unknown").
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import functools
 import math
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Iterable, Mapping, Sequence
 
 from svrbench.bench.core.errors import InputError
@@ -96,8 +98,39 @@ class ProtocolInfo:
 
 
 @dataclass(frozen=True)
+class AlignmentCounts:
+    """One (method, protocol)'s ok records that carry an alignment: ``aligned`` of them, ``unconverged``
+    (``alignment.converged`` false: not certified converged) and ``on_bound`` (``alignment.on_bound``
+    true: the fitted scale on a search bound); a record without the flag counts in ``*_unknown``, never
+    as converged or off the bounds."""
+
+    aligned: int = 0
+    unconverged: int = 0
+    converged_unknown: int = 0
+    on_bound: int = 0
+    bound_unknown: int = 0
+
+    @classmethod
+    def of(cls, rows: Iterable[Row]) -> "AlignmentCounts":
+        rows = [r for r in rows if r.status == "ok" and r.aligned]
+        return cls(len(rows), sum(r.converged is False for r in rows), sum(r.converged is None for r in rows),
+                   sum(r.on_bound is True for r in rows), sum(r.on_bound is None for r in rows))
+
+    def text(self) -> str:
+        """``"unconverged alignments: 2 of 29; scale on a search bound: 0 of 29"``, unknowns said."""
+        def part(what: str, bad: int, unknown: int) -> str:
+            if unknown == self.aligned:
+                return f"{what}: unknown for all {self.aligned} (records without the flag)"
+            return f"{what}: {bad} of {self.aligned}" + (
+                f" ({unknown} unknown: records without the flag)" if unknown else "")
+        return "; ".join((part("unconverged alignments", self.unconverged, self.converged_unknown),
+                          part("scale on a search bound", self.on_bound, self.bound_unknown)))
+
+
+@dataclass(frozen=True)
 class Table:
-    """Rows = methods, columns = (protocol, metric). ``cells[(method, j)]`` is a Summary or None."""
+    """Rows = methods, columns = (protocol, metric). ``cells[(method, j)]`` is a Summary or None;
+    ``alignments[(protocol, method)]``: the :class:`AlignmentCounts` of a method under a protocol that aligned."""
 
     title: str
     protocols: tuple[ProtocolInfo, ...]
@@ -109,6 +142,7 @@ class Table:
     notes: tuple[str, ...] = ()
     resamples: int = BOOTSTRAP_RESAMPLES
     seed: int = BOOTSTRAP_SEED
+    alignments: Mapping[tuple[str, str], AlignmentCounts] = field(default_factory=dict)
 
     @property
     def multi_protocol(self) -> bool:
@@ -201,7 +235,7 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
     A column's comparison set is the methods that have any record under its protocol.
     """
     protos = sorted(set(protocols) if protocols else set(run.protocols))
-    columns, stats, cells, infos = [], [], {}, []
+    columns, stats, cells, infos, alignments = [], [], {}, [], {}
     methods_all = sorted({r.method for r in run.records if r.protocol in protos})
     for p in protos:
         recs = [r for r in run.records if r.protocol == p]
@@ -211,6 +245,9 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
         items = tuple(sorted({r.item for r in recs}))
         papers = sorted({r.paper for r in recs if r.paper})
         infos.append(ProtocolInfo(p, papers[0] if papers else None, any(r.approximate for r in recs), items, methods))
+        for m in methods:
+            if (ac := AlignmentCounts.of(r for r in recs if r.method == m)).aligned:
+                alignments[(p, m)] = ac
         keys = {k for r in recs for k in r.metrics}
         keys = {k for k in keys if "@" in k or not any(q.startswith(k + "@") for q in keys)}
         for key in _select(keys, metrics):
@@ -228,7 +265,7 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
               if (t := r.run_time_s) is not None]
         times[m] = median(ts) if ts else None
     table = Table(title or ("main" if len(protos) > 1 else f"protocol {protos[0]}"), tuple(infos),
-                  tuple(methods_all), tuple(columns), tuple(stats), cells, times, (), resamples, seed)
+                  tuple(methods_all), tuple(columns), tuple(stats), cells, times, (), resamples, seed, alignments)
     return _with_notes(table)
 
 
@@ -260,8 +297,11 @@ def _with_notes(t: Table) -> Table:
             capped = sum(t.stats[j].capped for j in idx if t.columns[j].metric.split("@", 1)[0] in CAPPED_METRICS)
             notes.append(f"{info.name}: PSNR of identical images (inf) is capped at {PSNR_CAP_DB:g} dB "
                          f"in aggregation ({capped} value(s) at the cap).")
+        for m in info.methods:
+            if (ac := t.alignments.get((info.name, m))) is not None:
+                notes.append(f"{info.name} / {m}, of its ok aligned records: {ac.text()}.")
     return Table(t.title, t.protocols, t.methods, t.columns, t.stats, t.cells, t.times, tuple(notes),
-                 t.resamples, t.seed)
+                 t.resamples, t.seed, t.alignments)
 
 
 def build_tables(run: Run, metrics: Sequence[str] | None = None, **kw) -> tuple[Table, dict[str, Table]]:

@@ -2,8 +2,9 @@
 
 Each block: a title line (protocol, paper, APPROXIMATE flag), a header of that protocol's metrics with
 their direction (↑ higher is better, ↓ lower), one row per method (ids and labels printed in full, so
-stand-ins keep their ids), then ``n`` and ``missing`` rows and the reasons for what was left out.
-Cells are ``mean ±h`` when the 95% interval is symmetric at the shown precision (h its half-width),
+stand-ins keep their ids), then ``n`` and ``missing`` rows, the reasons for what was left out and,
+under a protocol that aligns, each method's count of unconverged alignments and of scales on a search
+bound. Cells are ``mean ±h`` when the 95% interval is symmetric at the shown precision (h its half-width),
 else ``mean [lo,hi]``. Plain text, columns aligned with spaces; no colour, no terminal control codes.
 """
 
@@ -56,6 +57,9 @@ def protocol_block(t: Table) -> str:
             reasons.setdefault(s.reason_summary(), []).append(c.label)
     for why, labels in reasons.items():
         lines.append(f"  left out ({', '.join(labels)}): {why}")
+    for m in t.methods:
+        if (ac := t.alignments.get((info.name, m))) is not None:
+            lines.append(f"  {m}: {ac.text()}")
     return "\n".join(lines) + "\n"
 
 

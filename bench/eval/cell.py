@@ -16,7 +16,7 @@ import numpy as np
 
 from svrbench.bench.core.meshio import LoadedMesh
 from svrbench.bench.eval.catalogue import GEOMETRY_METRICS
-from svrbench.bench.eval.geometry import evaluate_meshes
+from svrbench.bench.eval.geometry import Placement, evaluate_meshes
 from svrbench.bench.eval.plan import plan_protocol
 from svrbench.bench.eval.protocol import Protocol
 
@@ -38,8 +38,9 @@ class ImageInputs:
 @dataclass(frozen=True)
 class CellResult:
     """``metrics``: only the protocol's (geometry values, image values per rig); ``skipped``: metric or
-    stage -> reason; ``alignment`` (dict or None); ``timings`` (s, with ``total_s``); ``pred_to_gt``
-    (4,4): the similarity taking the prediction as loaded into the GT's frame as loaded."""
+    stage -> reason; ``alignment`` (dict or None); ``timings`` (s, with ``total_s``); ``placement``
+    (:class:`~svrbench.bench.eval.geometry.Placement`): its ``pred_to_gt`` (4,4) takes the prediction as
+    loaded into the GT's frame as loaded; records store all of it."""
 
     protocol: str
     metrics: dict
@@ -47,8 +48,12 @@ class CellResult:
     alignment: dict | None
     timings: dict
     notes: dict
-    pred_to_gt: np.ndarray = field(repr=False)
+    placement: Placement = field(repr=False)
     distances: dict = field(default_factory=dict)  # histogram summaries ("aligned"/"native"), metrics.histogram
+
+    @property
+    def pred_to_gt(self) -> np.ndarray:
+        return self.placement.pred_to_gt
 
     def to_json(self) -> dict:
         """The ``svrbench evaluate --json`` object: every geometry metric key present (null with its
@@ -92,7 +97,7 @@ def evaluate_cell(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, images: 
         skipped.update(im.skipped)
         notes.update(im.notes)
         timings["render_s"] = im.render_s
-    return CellResult(protocol.name, metrics, skipped, res.alignment, timings, notes, res.pred_to_gt, res.distances)
+    return CellResult(protocol.name, metrics, skipped, res.alignment, timings, notes, res.placement, res.distances)
 
 
 

@@ -14,7 +14,7 @@ requested work is done; ``skipped`` says what was left out and why.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -28,19 +28,47 @@ from svrbench.bench.eval.protocol import MetricSpec, Protocol
 
 
 @dataclass(frozen=True)
+class Placement:
+    """Where the scored prediction lies: four (4,4) float64 similarities, the one transform every
+    picture of the prediction uses (records store it, ``harness.records``). ``pred_normalization``:
+    the prediction as loaded -> normalised units (identity for ``apply = "gt_only"``);
+    ``gt_normalization``: the GT as loaded -> normalised units, the per-item ``gt_rotation`` included;
+    ``aligned``: the fitted alignment in normalised units (identity without one); ``pred_to_gt`` =
+    ``gt_normalization^-1 @ aligned @ pred_normalization``: the prediction as loaded (canonical frame)
+    into the GT's frame as loaded."""
+
+    pred_to_gt: np.ndarray = field(repr=False)
+    pred_normalization: np.ndarray = field(repr=False)
+    gt_normalization: np.ndarray = field(repr=False)
+    aligned: np.ndarray = field(repr=False)
+
+    @classmethod
+    def of(cls, n_pred: Similarity, n_gt: Similarity, aligned: Similarity) -> "Placement":
+        return cls((n_gt.inverse() @ aligned @ n_pred).matrix, n_pred.matrix, n_gt.matrix, aligned.matrix)
+
+    def matrices(self) -> dict[str, np.ndarray]:
+        """``{"pred_to_gt", "pred_normalization", "gt_normalization", "aligned"}`` -> (4,4) copies."""
+        return {f.name: np.array(getattr(self, f.name), dtype=np.float64) for f in fields(self)}
+
+
+@dataclass(frozen=True)
 class EvalResult:
     """Metrics (``fscore`` keyed by ``repr(threshold)``, percent), alignment (or None), what was
-    skipped and why, timings (s), and ``pred_to_gt`` (4,4): the similarity taking the prediction as
-    loaded (canonical frame) into the GT's frame as loaded, for rendering aligned predictions."""
+    skipped and why, timings (s), and the :class:`Placement` of the scored prediction (its
+    ``pred_to_gt`` (4,4) takes the prediction as loaded into the GT's frame as loaded)."""
 
     protocol: str
     metrics: dict
     alignment: dict | None
     skipped: dict
     timings: dict
-    pred_to_gt: np.ndarray = field(repr=False)
+    placement: Placement = field(repr=False)
     notes: dict = field(default_factory=dict)
     distances: dict = field(default_factory=dict)  # {"aligned"|"native": histogram summary}, see metrics.histogram
+
+    @property
+    def pred_to_gt(self) -> np.ndarray:
+        return self.placement.pred_to_gt
 
     def to_json(self) -> dict:
         return {"status": "ok", "protocol": self.protocol, "metrics": self.metrics, "alignment": self.alignment,
@@ -185,7 +213,7 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
     if protocol.alignment is not None:
         from svrbench.bench.eval.align import align
 
-        a = align(ps.points, gs.points, protocol.alignment)
+        a = align(ps.points, gs.points, protocol.alignment, ps.normals, gs.normals)
         aligned = a.similarity
         p_pts = aligned.apply_points(ps.points)
         p_nrm = aligned.apply_normals(ps.normals, eps=1e-300)
@@ -223,5 +251,5 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
         out.update({NATIVE + k: v for k, v in nat.items() if k in wanted})
     timings["metrics_s"] = time.perf_counter() - t
 
-    pred_to_gt = (n_gt.inverse() @ aligned @ n_pred).matrix
-    return EvalResult(protocol.name, out, alignment, skipped, timings, pred_to_gt, notes, distances)
+    placement = Placement.of(n_pred, n_gt, aligned)
+    return EvalResult(protocol.name, out, alignment, skipped, timings, placement, notes, distances)

@@ -17,6 +17,8 @@ from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from svrbench.bench.core.jsonio import jsonable, write_json_atomic
 from svrbench.bench.core.provenance import package_versions, provenance
 
@@ -48,6 +50,29 @@ def _name(d: Mapping, key: str, sub: str) -> str:
     return v
 
 
+PLACEMENT_KEYS = ("pred_to_gt", "pred_normalization", "gt_normalization", "aligned")
+
+
+def _placement(value: Any) -> dict[str, list]:
+    """A record's ``placement``: exactly :data:`PLACEMENT_KEYS`, each a finite 4x4 affine matrix (last row
+    0 0 0 1 to 1e-9), as nested lists of floats (they round-trip through JSON bit for bit). ValueError
+    naming the key."""
+    if not isinstance(value, Mapping):
+        raise ValueError("placement must be an object")
+    if set(value) != set(PLACEMENT_KEYS):
+        raise ValueError(f"placement must have exactly the keys {', '.join(PLACEMENT_KEYS)}, got {sorted(value)}")
+    out = {}
+    for k in PLACEMENT_KEYS:
+        try:
+            m = np.asarray(value[k], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"placement.{k} must be a 4x4 matrix of numbers") from None
+        if m.shape != (4, 4) or not np.isfinite(m).all() or not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+            raise ValueError(f"placement.{k} must be a finite 4x4 affine matrix (last row 0 0 0 1)")
+        out[k] = m.tolist()
+    return out
+
+
 class _SchemaFile:
     """Shared by the result-file classes: ``load`` through the class's own ``from_json``."""
 
@@ -73,12 +98,19 @@ class Record(_SchemaFile):
     {threshold: percent}), null where not computed, with the reason in ``skipped``; ``timings`` (s);
     ``alignment``: the fitted transform or None; ``trace``: [{elapsed_s, label, mesh_path, metrics}];
     ``distances`` (schema 3): {"aligned"|"native": cumulative histograms of both NN-distance directions}
-    (``svrbench.metrics.histogram``), so F-scores at other thresholds need no re-evaluation. Schema-2
-    files load with ``distances`` empty.
+    (``svrbench.metrics.histogram``), so F-scores at other thresholds need no re-evaluation;
+    ``placement`` (schema 4, ok records): the one transform that places the scored prediction,
+    ``{"pred_to_gt", "pred_normalization", "gt_normalization", "aligned"}`` -> 4x4 nested lists
+    (:data:`PLACEMENT_KEYS`; ``pred_to_gt`` takes the prediction as loaded into the GT's frame as
+    loaded, ``= gt_normalization^-1 @ aligned @ pred_normalization``; the GT's normalisation includes a
+    protocol's per-item ``gt_rotation``; ``aligned`` is in normalised units, identity without an
+    alignment). Pictures place a prediction by ``pred_to_gt`` only (:meth:`pred_to_gt`). Schema-2 files
+    load with ``distances`` empty; schema-2 and -3 files load with ``placement`` None, and the runner
+    recomputes such an ok record (:attr:`lacks_placement`).
     """
 
-    SCHEMA = 3
-    READS = (2, 3)
+    SCHEMA = 4
+    READS = (2, 3, 4)
 
     key: str
     status: str
@@ -99,10 +131,22 @@ class Record(_SchemaFile):
     svrbench: Mapping[str, Any] = field(default_factory=lambda: provenance()["svrbench"])
     machine: Mapping[str, Any] = field(default_factory=lambda: provenance()["machine"])
     distances: Mapping[str, Any] = field(default_factory=dict)
+    placement: Mapping[str, Any] | None = None
 
     def __post_init__(self):
         if self.status not in STATUSES:
             raise ValueError(f"status {self.status!r} is not one of {', '.join(STATUSES)}")
+        if self.placement is not None:
+            object.__setattr__(self, "placement", _placement(self.placement))
+
+    @property
+    def lacks_placement(self) -> bool:
+        """An ok record written before records stored their placement (schema < 4): recomputed by a run."""
+        return self.status == "ok" and self.placement is None
+
+    def pred_to_gt(self) -> np.ndarray | None:
+        """The stored (4,4) prediction-as-loaded -> GT-as-loaded similarity, or None when not stored."""
+        return None if self.placement is None else np.array(self.placement["pred_to_gt"], dtype=np.float64)
 
     @property
     def label(self) -> str:

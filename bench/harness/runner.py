@@ -2,7 +2,8 @@
 
 A task is one (method, item): the method reconstructs once, then every protocol still missing is
 evaluated on that output. Records whose cache key (method spec + config + input hash + protocol)
-already exists are not recomputed, so a re-run of a finished config computes nothing and a killed
+already exists are not recomputed (except an ok record that lacks the stored placement of its prediction,
+written before record schema 4), so a re-run of a finished config computes nothing and a killed
 run resumes where it stopped. A failing, hanging or crashing item gets its status and error text
 and the run goes on; so does an item whose input files cannot be read (``Task.error``) and a cell
 whose record cannot be written (reported in ``RunSummary.unwritten`` and run.json). Every path
@@ -142,7 +143,8 @@ class Runner:
                     keys[pn] = key
                     old = Record.load(self.store.record(m.label, pn, item.id))
                     done = (old is not None and old.key == key and not self.force and error is None
-                            and not (self.retry_failed and old.status != "ok") and TRANSIENT not in old.notes)
+                            and not (self.retry_failed and old.status != "ok") and TRANSIENT not in old.notes
+                            and not old.lacks_placement)
                     if done:
                         cached += 1
                     else:
@@ -201,7 +203,7 @@ class Runner:
     def _current(self, task: Task, pn: str) -> Record | None:
         """The record already written for this task and protocol, if its key is current."""
         old = Record.load(self.store.record(task.method.label, pn, task.item.id))
-        return old if old is not None and old.key == task.keys[pn] else None
+        return old if old is not None and old.key == task.keys[pn] and not old.lacks_placement else None
 
     def _write(self, task: Task, pn: str, status: str, method_version: str | None = None, **kw) -> Record:
         item = task.item
@@ -297,7 +299,8 @@ class Runner:
             timings = {"reconstruct_s": rec_s, **res.timings}
             timings["total_s"] = sum(v for k, v in timings.items() if k != "total_s")
             return self._write(task, pn, "ok", metrics=res.metrics, alignment=res.alignment, skipped=res.skipped,
-                               timings=timings, notes=res.notes, distances=res.distances, **common)
+                               timings=timings, notes=res.notes, distances=res.distances,
+                               placement=res.placement.matrices(), **common)
         except Exception as e:
             traceback.print_exc()
             return self._write(task, pn, "failed", error=_err(e), timings={"reconstruct_s": rec_s}, **common)

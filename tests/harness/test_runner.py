@@ -112,6 +112,16 @@ command = ["{PY}", "-c", "print('wrote nothing')"]
     assert "7 cached, computed: ok 1" in capsys.readouterr().out
     assert {k: r["key"] for k, r in records(out).items()} == before
 
+    # an ok record written before records stored their placement (schema 3) is recomputed, the failed ones are not
+    assert all(set(r.get("placement") or ()) == ({"pred_to_gt", "pred_normalization", "gt_normalization", "aligned"}
+                                                 if r["status"] == "ok" else set()) for r in records(out).values())
+    path = out / "records" / "oracle" / "onet" / "ball" / "record.json"
+    path.write_text(json.dumps({**{k: v for k, v in json.loads(path.read_text()).items() if k != "placement"},
+                                "schema": 3}))
+    assert main(["run", cfg, "--quiet"]) == 0
+    assert "7 cached, computed: ok 1" in capsys.readouterr().out
+    assert json.loads(path.read_text())["schema"] == 4 and "placement" in json.loads(path.read_text())
+
 
 
 def test_protocol_version_recomputes_only_its_records(tmp_path, capsys):

@@ -301,3 +301,47 @@ def test_budget_sweep_joins_labels_of_one_method_id(tmp_path):
     wp = work_precision(load_run(run), "onet", "chamfer_l1", "CD-L1", False)
     assert wp.sweeps == (("hull1v", ("hull-32", "hull-64", "hull-96")),)  # in time order, one curve
     assert wp.pareto == ("ellipsoid", "hull-32", "hull-64", "hull-96") and not wp.notes
+
+
+def test_alignment_flags_are_counted_per_method_and_protocol(tmp_path, capsys):
+    """``alignment.converged`` / ``alignment.on_bound`` counted per (method, protocol) under the tables; a
+    record without a flag is unknown, never converged; protocols without alignment get no such line."""
+    from svrbench.bench.cli import main
+    from svrbench.reports.terminal import terminal_tables
+
+    run = tmp_path / "run"
+    flags = {"m1": [(True, False), (False, False), (False, True), (True, False)],  # 2 unconverged, 1 on a bound
+             "m2": [(True, False), (None, None), (True, None), (True, False)]}  # old records: the flags missing
+    for m, per_item in flags.items():
+        for i, (conv, bound) in enumerate(per_item):
+            a = {"scale": 1.0, "matrix": np.eye(4).tolist(), **({} if conv is None else {"converged": conv}),
+                 **({} if bound is None else {"on_bound": bound})}
+            for proto, alignment in (("aligned_p", a), ("plain_p", None)):
+                rec = _record(m, f"i{i}", proto, metrics={"chamfer_l1": 0.01 * (i + 1)})
+                _put(run, {**rec, "alignment": alignment})
+    _put(run, {**_record("m1", "i4", "aligned_p", status="failed", error="boom"), "alignment": None})  # not counted
+    main_t, per = build_tables(load_run(run))
+    want = {"m1": "unconverged alignments: 2 of 4; scale on a search bound: 1 of 4",
+            "m2": "unconverged alignments: 0 of 4 (1 unknown: records without the flag); "
+                  "scale on a search bound: 0 of 4 (2 unknown: records without the flag)"}
+    for t in (main_t, per["aligned_p"]):
+        assert [n for n in t.notes if " / m" in n] == [f"aligned_p / {m}, of its ok aligned records: {w}."
+                                                       for m, w in want.items()]
+    assert not any("alignments" in n for n in per["plain_p"].notes)
+    md, tex = to_markdown(per["aligned_p"]), to_latex(per["aligned_p"])
+    assert all(w in md and w in tex for w in want.values())
+    assert all(w in render_report(load_run(run), main_t, per) for w in want.values())
+    text = terminal_tables(per)
+    assert f"  m1: {want['m1']}\n" in text and f"  m2: {want['m2']}\n" in text
+    assert text.count("unconverged alignments") == 2  # plain_p's block has none
+
+    for m in ("m1", "m2"):  # every record without the flags: unknown for all, never "0 of 4"
+        for i in range(4):
+            _put(run, {**_record(m, f"i{i}", "aligned_p", metrics={"chamfer_l1": 0.01}),
+                       "alignment": {"scale": 1.0}})
+    _, per = build_tables(load_run(run))
+    assert "aligned_p / m1, of its ok aligned records: unconverged alignments: unknown for all 4 (records without " \
+           "the flag); scale on a search bound: unknown for all 4 (records without the flag)." in per["aligned_p"].notes
+    assert main(["table", str(run), "--format", "md", "--paper", "none"]) == 0
+    assert "m1: unconverged alignments: unknown for all 4" in capsys.readouterr().out
+    assert "unconverged alignments: unknown for all 4" in (run / "tables" / "protocol_aligned_p.md").read_text()

@@ -12,7 +12,7 @@ import pytest
 import trimesh
 
 from svrbench.bench.harness.records import Record
-from svrbench.reports.meshes import decimate, pred_to_gt
+from svrbench.reports.meshes import decimate, placed_prediction
 from svrbench.reports.pages import build_site
 from svrbench.reports.run import load_run
 from svrbench.reports.site import page_name, script_json
@@ -95,6 +95,33 @@ def test_report_pages_renders_viewer_and_escaping(real_run, tmp_path):
     assert res2["rendered"] == 0 and res2["cached"] == res["rendered"]  # cached
 
 
+def test_runner_stores_the_placement_the_report_draws(real_run):
+    """Every ok record of the real run stores its placement; the report draws the oracle by it, on the GT."""
+    from svrbench.bench.core.meshio import load_mesh
+    from svrbench.bench.harness.records import PLACEMENT_KEYS
+    from svrbench.reports.meshes import RunMeshes, apply
+
+    run = load_run(real_run)
+    recs = [Record.from_json(json.loads(r.path.read_text())) for r in run.records]
+    ok = [r for r in recs if r.status == "ok"]
+    assert ok and all(set(r.placement) == set(PLACEMENT_KEYS) and not r.lacks_placement for r in ok)
+    meshes = RunMeshes(real_run, run.info)
+    for r in ok:
+        if r.label != "oracle":
+            continue
+        placed, why = meshes.prediction("oracle", r.item["id"], r)
+        assert why == "" and np.array_equal(placed.transform, np.asarray(r.placement["pred_to_gt"]))
+        gt, _ = meshes.gt(r.item["id"])
+        g = load_mesh(gt.path, gt.frame)
+        v = apply(placed.transform, load_mesh(placed.path, placed.frame).vertices)
+        if r.protocol["name"] == "onet":  # GT normalisation on both, no alignment: as written
+            assert placed.note == "placed as scored under onet" and np.abs(v - g.vertices).max() < 1e-6  # float32 file
+        else:  # each mesh its own normalisation, then aligned: the oracle back on its GT (a ball, a box: symmetric)
+            assert placed.note == "aligned as scored under one2345_approx"
+            d = trimesh.Trimesh(g.vertices, g.faces, process=False).nearest.on_surface(v)[1]
+            assert d.max() < 2e-2 * np.ptp(g.vertices, 0).max(), d.max()  # the alignment's precision (up to 9e-3)
+
+
 def test_hostile_item_id_and_label_from_records(tmp_path):
     run = tmp_path / "run"
     for m, cd in ((EVIL_LABEL, 0.5), ("plain", float("inf"))):
@@ -124,24 +151,26 @@ def test_script_json_cannot_close_its_element():
     assert page_name("a b") != page_name("a_b") and re.fullmatch(r"[A-Za-z0-9_-]+\.html", page_name(EVIL_ITEM))
 
 
-def test_decimate_and_alignment_composition():
+def test_decimate_and_stored_placement(tmp_path):
     m = trimesh.creation.icosphere(5, 1.0)
     v, f = decimate(m.vertices, m.faces, 2000)
     assert 200 < len(f) <= 2000 and f.max() < len(v)
     assert np.abs(np.linalg.norm(v, axis=1) - 1).max() < 0.1  # still the sphere
 
-    class P:  # the protocol fields pred_to_gt reads
-        class normalize:
-            center, scale, size, apply = "bbox", "longest_side", 1.0, "each"
-    tmp = Path(__import__("tempfile").mkdtemp())
-    box = trimesh.creation.box((2.0, 1.0, 1.0))
-    box.export(tmp / "gt.ply")
-    moved = box.copy()
-    moved.apply_scale(3.0)
-    moved.apply_translation((5, 0, 0))
-    moved.export(tmp / "pred.ply")
-    t = pred_to_gt(str(tmp / "pred.ply"), "y-up", str(tmp / "gt.ply"), "y-up", P, np.eye(4))
-    assert np.allclose(t[:3, :3], np.eye(3) / 3) and np.allclose(t[:3, 3], [-5 / 3, 0, 0])
+    t = np.diag([1 / 3, 1 / 3, 1 / 3, 1.0])
+    t[0, 3] = -5 / 3
+    stored = {"pred_to_gt": t, "pred_normalization": np.eye(4), "gt_normalization": np.eye(4), "aligned": np.eye(4)}
+    base = dict(key="k", method={"id": "x"}, item={"id": "a"}, protocol={"name": "onet"})
+    rec = Record.from_json(json.loads(json.dumps(Record(status="ok", placement=stored, alignment={"scale": 1.0},
+                                                        **base).to_json())))
+    placed = placed_prediction(tmp_path / "p.ply", "y-up", rec)
+    assert np.array_equal(placed.transform, t) and placed.note == "aligned as scored under onet"  # bit for bit
+    old = Record(status="ok", alignment={"matrix": np.eye(4).tolist()}, **base)  # a schema-3 record: not rebuilt
+    assert old.lacks_placement and placed_prediction(tmp_path / "p.ply", "y-up", old).note == \
+        "as written (under onet: placement not stored; rerun)"
+    assert "failed under onet" in placed_prediction(tmp_path / "p.ply", "y-up", Record(status="failed", **base)).note
+    with pytest.raises(ValueError, match="placement.aligned"):
+        Record(status="ok", placement={**stored, "aligned": [[1, 0], [0, 1]]}, **base)
 
 
 def test_cli_report_prints_index_and_a_line_per_item(tmp_path, capsys):

@@ -206,7 +206,7 @@ class Engine:
                 gt = load_mesh(item.gt_path, item.gt_frame)
                 proto = load_protocol(str(req["protocol"]))
                 res = evaluate_cell(pred, gt, proto)
-                transform = np.asarray(res.pred_to_gt, float)
+                transform = np.asarray(res.placement.pred_to_gt, float)  # the scored placement, not recomputed
                 flat = flatten_metrics(res.metrics)
                 result.update(protocol=proto.name, metrics={k: ("null" if v is None else v) for k, v in flat.items()},
                               skipped={k: str(v) for k, v in res.skipped.items() if k in res.metrics or k in flat})
