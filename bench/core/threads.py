@@ -3,14 +3,14 @@
 The budget is ``OMP_NUM_THREADS``. The local executors set it in each worker to ``cores // workers`` (at
 least 1) unless the user set it, so two workers on two cores run two threads, not four spinning ones. It
 caps every thread pool svrbench's work runs on:
-- OpenMP (open3d's ICP, torch) reads the variable itself;
+- OpenMP and OpenBLAS (torch; numpy's matrix products in the alignment) read the variable themselves;
 - TBB (open3d's nearest-neighbour search, ``metrics.nearest``): :func:`import_open3d` applies it;
 - drjit's pool (mitsuba's LLVM renders): :func:`cap_drjit`, called by ``render.variant.set_variant``;
 - onnxruntime's intra-op pool (the learned ONNX method): its session options read :func:`budget`.
 embree (trimesh's ray tests in the volume IoU) follows the variable as well: at budget 1 a 300k-point inside test
 ran at CPU/wall 1.0, without a budget at 1.2-1.4 (2 cores, session 9).
 With no budget set (one process, e.g. ``--inline`` or ``svrbench render``) each library uses every core.
-Results do not depend on it: open3d's ICP is bit-equal at 1 and 2 threads, nearest-neighbour queries are
+Results do not depend on it: the alignment is bit-equal at 1 and 2 threads, nearest-neighbour queries are
 exact, mitsuba's samples are indexed by pixel and sample, not by thread, and the shipped ONNX model's outputs
 are bit-equal at 1 and 2 threads (``tests/core/test_threads.py``).
 """

@@ -1,35 +1,39 @@
-"""Truncated nearest-point distances from a voxel grid: the fast path of the coarse alignment score.
+"""Nearest-point lookups from a voxel grid: the correspondences and scores of the alignment search.
 
 :class:`NearestField` indexes points P (N,3) on a grid of spacing ``h`` over P's bounding box grown by
 ``tau``: the Euclidean distance transform of the occupied voxels gives every voxel the occupied voxel
-nearest to it, and each occupied voxel keeps the point of P nearest to its centre. ``distances(q)``
-is ``min(|q - p|, tau)`` for that point p of q's voxel. It is the distance to a point of P, so never
-below the true nearest-point distance d, and at most ``d + 2·sqrt(3)·h`` (typically within h/2 of it);
-the score ranks candidate alignments (the ICP that follows uses exact nearest neighbours).
-Building costs one EDT of at most ``MAX_CELLS`` voxels a side; a query is a few array operations.
+nearest to it, and each occupied voxel keeps the point of P nearest to its centre. ``nearest(q)`` is that
+point of q's voxel (its index and its exact distance to q). It is a point of P, so its distance is never
+below the true nearest-point distance d, and at most ``d + 2·sqrt(3)·h`` (typically within h/2 of it). A
+query outside the grid is farther than ``tau`` from every point of P, and so is its answer (clamped to the
+grid's border voxel), so ``distance <= tau`` holds exactly when the answer's own distance does.
+Building costs one EDT of about ``cells`` voxels a side; a query is a few array operations (no tree walk),
+so a batch of K candidate transforms x N points costs K·N lookups at ~0.1 µs each.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-MAX_CELLS = 64  # voxels along the longest side of the grid
+MAX_CELLS = 64  # default voxels along the longest side of the grid
 MIN_CELLS_PER_TAU = 8  # the grid is never finer than tau / 8
 
 
 class NearestField:
-    """Nearest-point lookups for ``points`` (N,3) float64, truncated at ``tau`` (same units)."""
+    """Nearest-point lookups for ``points`` (N,3) float64, valid to distance ``tau`` (same units), on a
+    grid of about ``cells`` voxels along its longest side (never finer than ``tau / 8``); ``normals`` (N,3)
+    (optional) travel with the points, for point-to-plane residuals."""
 
-    def __init__(self, points: np.ndarray, tau: float):
+    def __init__(self, points: np.ndarray, tau: float, cells: int = MAX_CELLS, normals: np.ndarray | None = None):
         from scipy import ndimage
 
-        p = np.asarray(points, dtype=np.float64)
+        p = np.ascontiguousarray(points, dtype=np.float64)
         self.tau = float(tau)
         lo, hi = p.min(0) - self.tau, p.max(0) + self.tau
-        h = max(float((hi - lo).max()) / MAX_CELLS, self.tau / MIN_CELLS_PER_TAU)
+        h = max(float((hi - lo).max()) / cells, self.tau / MIN_CELLS_PER_TAU)
         self.h, self.origin = h, lo
         self.shape = tuple(int(v) for v in np.floor((hi - lo) / h).astype(np.int64) + 1)
-        cell = self._cells(p)
+        cell = np.clip(np.floor((p - lo) / h).astype(np.int64), 0, np.array(self.shape) - 1)
         flat = np.ravel_multi_index(cell.T, self.shape)
         centre = lo + (cell + 0.5) * h
         # per occupied voxel, the point nearest to its centre: sort by (voxel, distance to centre)
@@ -40,20 +44,28 @@ class NearestField:
         rep[flat[order[first]]] = order[first]
         empty = (rep < 0).reshape(self.shape)
         near = ndimage.distance_transform_edt(empty, return_distances=False, return_indices=True)
-        self._rep = rep[np.ravel_multi_index(tuple(near.reshape(3, -1)), self.shape)]
-        self._points = p
+        self._rep = rep[np.ravel_multi_index(tuple(near.reshape(3, -1)), self.shape)].astype(np.int32)
+        self.points = p
+        self.normals = None if normals is None else np.ascontiguousarray(normals, dtype=np.float64)
+        self._inv_h = 1.0 / h
+        self._shift = lo * self._inv_h
+        self._top = np.array(self.shape, dtype=np.float64) - 1.0
+        self._strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], dtype=np.float64)
 
-    def _cells(self, q: np.ndarray) -> np.ndarray:
-        return np.clip(np.floor((q - self.origin) / self.h).astype(np.int64), 0, np.array(self.shape) - 1)
+    def nearest(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(distances (...,), indices (...,) into :attr:`points`) of the field's point for each query
+        ``q`` (..., 3); a distance above ``tau`` means no point of the set lies within ``tau``."""
+        q = np.asarray(q, dtype=np.float64)
+        rel = q * self._inv_h
+        rel -= self._shift
+        np.floor(rel, out=rel)
+        np.maximum(rel, 0.0, out=rel)
+        np.minimum(rel, self._top, out=rel)
+        j = self._rep[(rel @ self._strides).astype(np.intp)]
+        diff = self.points[j]
+        np.subtract(q, diff, out=diff)
+        return np.sqrt(np.einsum("...i,...i->...", diff, diff)), j
 
     def distances(self, q: np.ndarray) -> np.ndarray:
-        """(M,) ``min(|q_i - p|, tau)`` for the indexed point p of each query's voxel; queries outside
-        the grid (farther than ``tau`` from every point) get ``tau``."""
-        q = np.asarray(q, dtype=np.float64).reshape(-1, 3)
-        rel = (q - self.origin) / self.h
-        inside = np.all((rel >= 0) & (rel < np.array(self.shape)), axis=1)
-        cell = np.clip(np.floor(rel).astype(np.int64), 0, np.array(self.shape) - 1)
-        flat = (cell[:, 0] * self.shape[1] + cell[:, 1]) * self.shape[2] + cell[:, 2]
-        diff = q - self._points[self._rep[flat]]
-        d = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        return np.where(inside, np.minimum(d, self.tau), self.tau)
+        """(M,) ``min(|q_i - p|, tau)`` for the field's point p of each query (M,3)."""
+        return np.minimum(self.nearest(np.asarray(q, dtype=np.float64).reshape(-1, 3))[0], self.tau)

@@ -1,30 +1,41 @@
-"""Similarity alignment of a predicted point set to a GT point set (scale × yaw or SO(3) search + ICP).
+"""Similarity alignment of a predicted point set to a GT point set: a scale x rotation search, a symmetric
+ICP, and a certificate of convergence.
 
-Modes (``AlignSettings.mode``, recorded in every alignment dict): ``yaw`` (below), ``so3`` (the same
-coarse-to-fine scheme over an azimuth × elevation × roll grid, then a 3³ local refinement of the best
-starts, then ICP; ZeroShape / MatchPropMesh-style), ``fixed`` (a declared rotation, no search); no
-``[alignment]`` table = none. ICP fits scale or not (``icp_scale``).
+Modes (``AlignSettings.mode``, recorded in every alignment dict): ``yaw`` (scale x yaw about +Y [x an
+x-mirror]: the up axes taken as aligned, One-2-3-45's appendix E), ``so3`` (scale x an azimuth x elevation
+x roll grid with a 3^3 local refinement of the best starts; ZeroShape / MatchPropMesh-style), ``fixed`` (a
+declared rotation, centroids matched, no search); no ``[alignment]`` table = none.
 
-One-2-3-45 (appendix E; code unpublished) aligns the up direction, linearly searches scale factors
-and rotation angles about the up axis, runs ICP from each and keeps the result with the most
-inliers. Both sets here are already in the canonical frame (+Y up) and normalised by the protocol
-(centred, longest side 1), so the up direction is taken as aligned and only yaw about +Y, scale,
-an optional x-mirror and translation are searched. :func:`naive_grid_align` is that full grid
-(one ICP per candidate). :func:`align` is coarse-to-fine and far cheaper:
+The search (yaw and so3):
 
-1. score every (scale × yaw [× mirror]) candidate on ``coarse_points`` points by a truncated
-   two-way nearest-point distance (voxel nearest-point fields of the ``medium_points`` sets,
-   :mod:`._distfield`; no ICP);
-2. keep the ``top_k`` best candidates that differ in yaw by >= ``diversity_deg`` (or in mirror),
-   so a symmetric object or a 180° flip cannot trap the search;
-3. ICP each on ``medium_points`` points; pick by ``criterion`` at ``inlier_threshold``;
-4. a final ICP on up to ``final_points`` points.
+1. the scale reference ``s0``: the ratio of the two sets' RMS radii about their centroids
+   (``scale_reference = "rms"``; rotation-invariant, exact for a prediction that is a similar copy of the GT)
+   or 1 (``"none"``). Candidate scales are ``s0 * scales``; ICP keeps the scale inside
+   ``[min(scales) / scale_margin, max(scales) * scale_margin] * s0`` and a record says when the result lies
+   on that bound (``on_bound``);
+2. every (scale x rotation) candidate is scored on ``coarse_points`` points by a truncated two-way
+   nearest-point distance on voxel fields of the ``final_points`` sets (:mod:`._distfield`; no ICP); the
+   ``top_k`` best that differ in rotation by >= ``diversity_deg`` (or in mirror) are the starts;
+3. the certificate's denser check: around the ``certify_k`` best starts, the neighbours of a search one level
+   denser (half the yaw / rotation step each way, and half the scale step when several scales are searched);
+4. a symmetric truncated ICP (:func:`svrbench.bench.eval.icp.icp`: both directions, so it cannot be won by
+   shrinking or inflating the prediction) from every start and neighbour at once, on ``coarse_points`` query
+   points against the field sets; each result is ranked by ``criterion`` at ``inlier_threshold`` on
+   ``medium_points`` points (field distances): ``fscore`` (two-sided F, the default) or ``inliers`` (the
+   fraction of predicted points near the GT: One-2-3-45's "most inliers", one-sided, so a prediction shrunk
+   onto part of the GT wins it; kept as a named setting, its degeneracy tested);
+5. the best result is refined by the same ICP on all ``final_points`` points (``icp_tolerance``).
 
-The GT side (its subsamples, KD-trees and field) depends only on the GT points and the settings, and
-is built once per process for all the predictions aligned to it (``eval.gtcache.memo``).
+The certificate (``Alignment``): ``objective`` (percent: the criterion of the best regular start),
+``dense_objective`` (the best of the denser check), ``basin_gap`` (the objective less the best result whose
+rotation differs by >= ``diversity_deg``, or None), ``converged`` (the denser check did not beat the
+objective by more than ``certify_tol`` points; the better one is kept either way).
 
-Transforms act on the prediction: ``x' = matrix @ [x, 1] = scale * rotation @ x + translation``,
-in the units of the (normalised) inputs. Deterministic for a given ``seed``.
+The GT side (subsamples and its field) depends only on the GT points and the settings, and is built once per
+process for all the predictions aligned to it (``eval.gtcache.memo``).
+
+Transforms act on the prediction: ``x' = matrix @ [x, 1] = scale * rotation @ x + translation``, in the
+units of the (normalised) inputs. Deterministic for a given ``seed``.
 """
 
 from __future__ import annotations
@@ -43,8 +54,10 @@ from svrbench.bench.eval._distfield import NearestField
 from svrbench.bench.eval.icp import angle_deg as _angle_deg, euler_rotation, so3_grid  # noqa: F401  (public here)
 from svrbench.metrics.nearest import NearestIndex
 
-CRITERIA = ("inliers", "fscore")
+CRITERIA = ("fscore", "chamfer", "inliers")
 MODES = ("yaw", "so3", "fixed")  # "none" = no [alignment] table
+SCALE_REFERENCES = ("rms", "none")
+PRED_FIELD_CELLS = 64  # the prediction's field (built per cell); the GT's is ``field_cells`` (built once per GT)
 
 
 def log_scales(lo: float, hi: float, count: int) -> tuple[float, ...]:
@@ -56,23 +69,24 @@ def log_scales(lo: float, hi: float, count: int) -> tuple[float, ...]:
 class AlignSettings:
     """Search and ICP settings; distances in the units of the normalised inputs (longest side 1).
 
-    ``scales``: factors applied to the prediction (the protocol normalised both sets, so the residual
-    scale is near 1; 0.65–1.55 covers the ±√2 change of a bbox under yaw). ``criterion``: how ICP
-    results are ranked at ``inlier_threshold``: ``"inliers"`` (fraction of pred points within it, the
-    paper's "most inliers") or ``"fscore"`` (harmonic mean with the GT→pred fraction, which cannot be
-    won by shrinking the prediction onto part of the GT). ``coarse_threshold``: truncation of the
-    coarse score. ``final_points``/``medium_points``/``coarse_points`` <= 0 mean all points.
-    ``naive_grid``: run :func:`naive_grid_align` (ICP from every candidate) instead.
-    ``mode``: ``"yaw"`` (scale x yaw about +Y, the up axes taken as aligned), ``"so3"`` (scale x a
-    rotation grid ``so3_steps`` = azimuth x elevation x roll, as ZeroShape's 24x24x12 and MatchPropMesh's
-    24^3 searches; coarse-scored, the best ``top_k`` at least ``diversity_deg`` apart refined by ICP) or
-    ``"fixed"`` (the declared ``fixed_rotation_deg`` = (azimuth, elevation, roll), centroids matched, no
-    search, no ICP). ``icp_scale``: ICP fits a scale too, or only a rigid motion. ``icp_tolerance``: the
-    relative change of inlier fraction and RMSE at which the final ICP stops (open3d's default 1e-6);
-    ``search_icp_tolerance``: the same for the ``top_k`` ICPs that only choose the start of the final one.
+    ``scales``: factors applied to the prediction on top of the scale reference ``scale_reference``
+    (``"rms"``: the RMS-radius ratio of the two sets; ``"none"``: 1); ``scale_margin``: how far beyond the
+    searched factors ICP may take the scale. ``criterion``: how ICP results are ranked at
+    ``inlier_threshold``: ``"fscore"`` (two-sided) or ``"inliers"`` (one-sided; see the module docstring).
+    ``coarse_threshold``: truncation of the coarse score. ``coarse_points`` (coarse scores and search ICP
+    queries), ``medium_points`` (ranking), ``final_points`` (the fields and the final ICP) <= 0 mean all
+    points. ``field_cells``: voxels along the longest side of the GT's field. ``naive_grid``: run
+    :func:`naive_grid_align` (ICP from every candidate) instead. ``mode``: ``"yaw"``, ``"so3"``
+    (``so3_steps`` = azimuth x elevation x roll) or ``"fixed"`` (``fixed_rotation_deg`` = (azimuth,
+    elevation, roll), centroids matched, no search, no ICP). ``icp_scale``: ICP fits a scale too, or keeps
+    each start's. ``icp_tolerance``: the relative change of the ICP objective at which the final ICP stops;
+    ``search_icp_tolerance``: the same for the search ICPs. ``certify_k``, ``certify_tol`` (F points): the
+    certificate's denser check (module docstring).
     """
 
-    scales: tuple[float, ...] = log_scales(0.65, 1.55, 8)
+    scales: tuple[float, ...] = log_scales(1 / 1.4, 1.4, 5)
+    scale_reference: str = "rms"
+    scale_margin: float = 1.5
     yaw_step_deg: float = 10.0
     mirror: bool = False
     inlier_threshold: float = 0.05
@@ -82,12 +96,20 @@ class AlignSettings:
     icp_scale: bool = True
     icp_tolerance: float = 1e-6
     search_icp_tolerance: float = 1e-4
+    sweep_points: int = 250
+    sweep_iter: int = 8
     coarse_points: int = 1000
     medium_points: int = 5000
     final_points: int = 20000
-    top_k: int = 6
+    field_cells: int = 128
+    top_k: int = 8
     diversity_deg: float = 30.0
+    diversity_scale: float = 1.25
     criterion: str = "fscore"
+    refine_k: int = 8
+    refine_margin: float = 5.0
+    certify_k: int = 2
+    certify_tol: float = 0.5
     naive_grid: bool = False
     seed: int = 0
     mode: str = "yaw"
@@ -128,11 +150,11 @@ class AlignSettings:
 
 
 _BOOLS = ("mirror", "icp_scale", "naive_grid")
-_INTS = ("icp_max_iter", "coarse_points", "medium_points", "final_points", "top_k", "seed")
+_INTS = ("icp_max_iter", "sweep_points", "sweep_iter", "coarse_points", "medium_points", "final_points", "top_k", "seed", "field_cells",
+         "certify_k", "refine_k")
 _FLOATS = ("yaw_step_deg", "inlier_threshold", "coarse_threshold", "icp_threshold", "diversity_deg", "icp_tolerance",
-           "search_icp_tolerance")
-
-
+           "search_icp_tolerance", "scale_margin", "certify_tol", "diversity_scale", "refine_margin")
+_CHOICES = {"criterion": CRITERIA, "mode": MODES, "scale_reference": SCALE_REFERENCES}
 def _coerce(key: str, value: Any, where: str) -> Any:
     if key in _BOOLS:
         if not isinstance(value, bool):
@@ -146,8 +168,8 @@ def _coerce(key: str, value: Any, where: str) -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(where, f"must be a number, got {value!r}")
         return float(value)
-    if key in ("criterion", "mode"):
-        choices = CRITERIA if key == "criterion" else MODES
+    if key in _CHOICES:
+        choices = _CHOICES[key]
         if value not in choices:
             raise InputError(where, f"must be one of {', '.join(choices)}, got {value!r}")
         return value
@@ -194,19 +216,28 @@ def _validate(s: AlignSettings, where: str) -> None:
         raise InputError(f"{where}.yaw_step_deg", f"must be at most 360, got {s.yaw_step_deg}")
     if not (0 <= s.diversity_deg <= 180):
         raise InputError(f"{where}.diversity_deg", f"must be in [0, 180], got {s.diversity_deg}")
-    for key in ("icp_max_iter", "top_k"):
+    for key in ("icp_max_iter", "top_k", "certify_k", "refine_k", "sweep_iter"):
         if getattr(s, key) < 1:
             raise InputError(f"{where}.{key}", f"must be at least 1, got {getattr(s, key)}")
     if s.icp_max_iter > 10000:
         raise InputError(f"{where}.icp_max_iter", f"must be at most 10000, got {s.icp_max_iter}")
     if s.seed < 0:
         raise InputError(f"{where}.seed", f"must be >= 0, got {s.seed}")
-    if s.mode not in MODES:
-        raise InputError(f"{where}.mode", f"must be one of {', '.join(MODES)}, got {s.mode!r}")
     if len(s.so3_steps) != 3 or min(s.so3_steps) < 1 or np.prod(s.so3_steps) > 50000:
         raise InputError(f"{where}.so3_steps", f"must be three positive integers, at most 50000 rotations, got {s.so3_steps}")
-    if s.criterion not in CRITERIA:
-        raise InputError(f"{where}.criterion", f"must be one of {', '.join(CRITERIA)}, got {s.criterion!r}")
+    for key, choices in _CHOICES.items():
+        if getattr(s, key) not in choices:
+            raise InputError(f"{where}.{key}", f"must be one of {', '.join(choices)}, got {getattr(s, key)!r}")
+    if not (math.isfinite(s.diversity_scale) and s.diversity_scale >= 1):
+        raise InputError(f"{where}.diversity_scale", f"must be a number >= 1, got {s.diversity_scale!r}")
+    if not (math.isfinite(s.scale_margin) and s.scale_margin >= 1):
+        raise InputError(f"{where}.scale_margin", f"must be a number >= 1, got {s.scale_margin!r}")
+    if not (math.isfinite(s.certify_tol) and s.certify_tol >= 0):
+        raise InputError(f"{where}.certify_tol", f"must be a number >= 0 (F points), got {s.certify_tol!r}")
+    if not (8 <= s.field_cells <= 512):
+        raise InputError(f"{where}.field_cells", f"must be in [8, 512], got {s.field_cells}")
+
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -216,8 +247,11 @@ class Alignment:
     ``rotation`` (3,3) is orthogonal with det -1 when ``mirror`` (an x-mirror before the yaw);
     ``yaw_deg`` in [0, 360) is the rotation about +Y of its proper part; ``matrix`` (4,4) is the
     whole transform. ``inlier_ratio``: fraction of pred points within ``inlier_threshold`` (<=) of
-    the GT points after the transform. ``candidates``: (scale, yaw, mirror) starts scored;
-    ``icp_runs``: ICP calls made. Arrays are read-only; compare alignments by ``matrix``.
+    the GT points after the transform (exact distances). ``candidates``: starts scored; ``icp_runs``: ICP
+    starts run. The certificate (module docstring): ``objective``, ``dense_objective`` (percent, the
+    criterion on the search's field distances), ``basin_gap`` (points, or None), ``converged``;
+    ``on_bound``: the scale ended on the search's bound ``scale_bounds``; ``scale_reference``: s0.
+    Arrays are read-only; compare alignments by ``matrix``.
     """
 
     scale: float
@@ -231,6 +265,15 @@ class Alignment:
     icp_runs: int
     mode: str = "yaw"
     icp_scale: bool = True
+    criterion: str = "fscore"
+    objective: float | None = None
+    search_objective: float | None = None
+    dense_objective: float | None = None
+    basin_gap: float | None = None
+    converged: bool = True
+    on_bound: bool = False
+    scale_reference: float = 1.0
+    scale_bounds: tuple[float, float] = (0.0, math.inf)
 
     @property
     def similarity(self) -> Similarity:
@@ -242,7 +285,11 @@ class Alignment:
                 "mirror": self.mirror, "rotation": [[float(v) for v in row] for row in self.rotation],
                 "translation": [float(v) for v in self.translation], "inlier_ratio": self.inlier_ratio,
                 "matrix": [[float(v) for v in row] for row in self.matrix],
-                "icp_runs": self.icp_runs, "candidates": self.candidates}
+                "icp_runs": self.icp_runs, "candidates": self.candidates, "criterion": self.criterion,
+                "objective": self.objective, "search_objective": self.search_objective,
+                "dense_objective": self.dense_objective, "basin_gap": self.basin_gap,
+                "converged": self.converged, "on_bound": self.on_bound, "scale_reference": self.scale_reference,
+                "scale_bounds": [float(v) for v in self.scale_bounds]}
 
 
 def apply(alignment: Alignment, points: np.ndarray) -> np.ndarray:
@@ -263,13 +310,44 @@ def _check_points(points: Any, where: str) -> np.ndarray:
     return p
 
 
-def _grid(settings: AlignSettings) -> list[tuple[float, float, bool]]:
-    mirrors = (False, True) if settings.mirror else (False,)
-    return [(s, y, m) for m in mirrors for y in settings.yaws for s in settings.scales]
+def scale_reference(pred: np.ndarray, gt: np.ndarray, how: str) -> float:
+    """The scale that matches the prediction's RMS radius about its centroid to the GT's (``"rms"``), or 1."""
+    if how == "none":
+        return 1.0
+    rp = float(np.sqrt(np.mean(np.sum((pred - pred.mean(0)) ** 2, axis=1))))
+    rg = float(np.sqrt(np.mean(np.sum((gt - gt.mean(0)) ** 2, axis=1))))
+    return rg / rp if rp > 0 and rg > 0 else 1.0
 
 
-def _finish(matrix: np.ndarray, pred: np.ndarray, gt_tree, threshold: float, candidates: int, icp_runs: int,
-            mode: str = "yaw", icp_scale: bool = True) -> Alignment:
+def _proper(m: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(rotation with the x-mirror taken out, mirrored?) of a similarity (4,4) built by this module (its 3x3
+    block is an exact scaled rotation, so the scale is |det|^(1/3) and no SVD is needed)."""
+    det = float(np.linalg.det(m[:3, :3]))
+    r = m[:3, :3] / abs(det) ** (1.0 / 3.0)
+    return (r * np.array([-1.0, 1.0, 1.0]) if det < 0 else r), det < 0
+
+
+def _distinct(a: np.ndarray, b: np.ndarray, sep: float, scale_sep: float) -> bool:
+    """Two similarities (4,4) are distinct starts / basins when their rotations differ by >= ``sep`` degrees,
+    one mirrors and the other not, or their scales differ by a factor >= ``scale_sep``."""
+    (ra, ma), (rb, mb) = _proper(a), _proper(b)
+    sa, sb = _ops.scales_of(np.stack([a, b]))
+    return ma != mb or abs(math.log(sa / sb)) >= math.log(scale_sep) or _angle_deg(ra, rb) >= sep
+
+
+def _diverse(order, mats: np.ndarray, k: int, s: "AlignSettings") -> list[int]:
+    """The first ``k`` of ``order`` distinct (:func:`_distinct`) from every one kept."""
+    chosen: list[int] = []
+    for i in order:
+        if all(_distinct(mats[i], mats[j], s.diversity_deg, s.diversity_scale) for j in chosen):
+            chosen.append(int(i))
+            if len(chosen) == k:
+                break
+    return chosen
+
+
+def _finish(matrix: np.ndarray, pred: np.ndarray, gt_tree, s: "AlignSettings", candidates: int, icp_runs: int,
+            **certificate) -> Alignment:
     scale, rot, t, mirror, yaw = _ops.decompose(matrix)
     d = gt_tree.distances(_ops.transform(matrix, pred))
     ro = lambda a: np.array(a, dtype=np.float64).copy()  # noqa: E731
@@ -277,27 +355,17 @@ def _finish(matrix: np.ndarray, pred: np.ndarray, gt_tree, threshold: float, can
     for a in mats:
         a.setflags(write=False)
     return Alignment(scale=float(scale), yaw_deg=float(yaw), mirror=bool(mirror), rotation=mats[0],
-                     translation=mats[1], matrix=mats[2], inlier_ratio=float(np.mean(d <= threshold)),
-                     candidates=candidates, icp_runs=icp_runs, mode=mode, icp_scale=icp_scale)
+                     translation=mats[1], matrix=mats[2], inlier_ratio=float(np.mean(d <= s.inlier_threshold)),
+                     candidates=candidates, icp_runs=icp_runs, mode=s.mode,
+                     icp_scale=s.icp_scale if s.mode != "fixed" else False, criterion=s.criterion, **certificate)
 
 
-def _diverse_top(order: np.ndarray, grid: list[tuple[float, float, bool]], k: int, sep: float) -> list[int]:
-    chosen: list[int] = []
-    for i in order:
-        _, yaw, mir = grid[i]
-        ok = all(grid[j][2] != mir or min(abs(yaw - grid[j][1]) % 360, 360 - abs(yaw - grid[j][1]) % 360) >= sep
-                 for j in chosen)
-        if ok:
-            chosen.append(int(i))
-            if len(chosen) == k:
-                break
-    return chosen
+def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSettings | None = None,
+          pred_normals: np.ndarray | None = None, gt_normals: np.ndarray | None = None) -> Alignment:
+    """Align ``pred_points`` (N,3) to ``gt_points`` (M,3), both canonical (+Y up) and normalised; their unit
+    normals (N,3)/(M,3) are estimated from the points where not given (the ICP's plane residuals).
 
-
-def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSettings | None = None) -> Alignment:
-    """Align ``pred_points`` (N,3) to ``gt_points`` (M,3), both canonical (+Y up) and normalised.
-
-    Coarse-to-fine search (module docstring); with ``settings.naive_grid`` the full grid of ICPs.
+    The certified search of the module docstring; with ``settings.naive_grid`` the full grid of ICPs.
     Raises InputError for fewer than 3 points, non-finite or coincident points.
     """
     s = settings or AlignSettings()
@@ -306,102 +374,159 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
     if s.mode == "fixed":
         R = euler_rotation(*s.fixed_rotation_deg)
         mat = Similarity(1.0, R, np.zeros(3)).anchored(pred.mean(0), gt.mean(0)).matrix
-        return _finish(mat, pred, NearestIndex(gt), s.inlier_threshold, 1, 0, "fixed", False)
+        return _finish(mat, pred, NearestIndex(gt), s, 1, 0)
     if s.naive_grid:
-        return naive_grid_align(pred, gt, settings=s)
-    tau = s.coarse_threshold
-    P = _side(pred, s, tau / min(s.scales), 0)
-    G, gt_pcd, gt_final_pcd, gt_tree = _gt_side(gt, s)
-
+        return naive_grid_align(pred, gt, settings=s, pred_normals=pred_normals, gt_normals=gt_normals)
+    s0, bounds, tau = _scale_search(pred, gt, s)
+    P = _side(pred, pred_normals, s, tau / bounds[0], PRED_FIELD_CELLS, 0)
+    G, gt_tree = _gt_side(gt, gt_normals, s, tau)
     c_pred, c_gt = pred.mean(0), gt.mean(0)
+    scales = tuple(s0 * f for f in s.scales)
+
+    def mats(rots, scs):
+        return _ops.anchored(np.asarray(rots), scs, c_pred, c_gt)
+
     if s.mode == "so3":
-        inits, n_cand = _so3_starts(s, P, G, c_pred, c_gt)
-        starts = range(len(inits))
+        inits, n_cand = _so3_starts(s, scales, P, G, mats)
+        n_sweep = 0
+        order = list(range(len(inits)))
+        h = 180.0 / s.so3_steps[0]  # half the azimuth step
+        steps = [euler_rotation(a, e, r) for a, e, r in
+                 ((h, 0, 0), (-h, 0, 0), (0, h, 0), (0, -h, 0), (0, 0, h), (0, 0, -h))]
+        starts = centres = inits[_diverse(order, inits, s.top_k, s)]
     else:
-        grid = _grid(s)
-        n_cand = len(grid)
+        mirrors = (False, True) if s.mirror else (False,)
+        grid = [(sc, y, m) for m in mirrors for y in s.yaws for sc in scales]
+        n_cand = n_sweep = len(grid)
         inits = np.stack([_ops.similarity(sc, y, m, c_pred, c_gt) for sc, y, m in grid])
-        scores = _ops.coarse_scores(inits, P.coarse, G.coarse, P.field, G.field, tau)
-        order = np.lexsort((np.arange(len(grid)), scores))  # ascending score, ties by grid order
-        starts = _diverse_top(order, grid, s.top_k, s.diversity_deg)
+        # the sweep: a short ICP from every candidate on a few points, ranked on the coarse points
+        swept, _ = _ops.icp(inits, P.sweep, G.sweep, P.field, G.field, s.icp_threshold, s.sweep_iter, s.icp_scale,
+                            s.search_icp_tolerance, bounds)
+        val = _ops.field_scores(s.criterion, swept, P.coarse, G.coarse, P.field, G.field, s.inlier_threshold,
+                                s.icp_threshold)
+        order = np.lexsort((np.arange(len(grid)), -val))  # best first, ties by grid order
+        h = s.yaw_step_deg / 2
+        steps = [Similarity.yaw(a).rotation for a in (h, -h)]
+        top = _diverse(order, swept, s.top_k, s)
+        starts, centres = swept[top], inits[top]
+    # the certificate's denser check: neighbours of the best starts half a step away in rotation (and scale)
+    half = math.sqrt(scales[1] / scales[0]) if len(scales) > 1 else None
+    dense = []
+    for m in centres[:s.certify_k]:
+        sim = Similarity.from_matrix(m)
+        nb = [(sim.rotation @ d if s.mode == "so3" else d @ sim.rotation, sim.scale) for d in steps]
+        if half is not None:
+            nb += [(sim.rotation, sim.scale * f) for f in (half, 1 / half)]
+        dense += [Similarity(sc, R, np.zeros(3)).anchored(c_pred, c_gt).matrix for R, sc in nb]
+    every = np.concatenate([starts, np.stack(dense)]) if dense else starts
+    found, _ = _ops.icp(every, P.coarse, G.coarse, P.field, G.field, s.icp_threshold, s.icp_max_iter, s.icp_scale,
+                        s.search_icp_tolerance, bounds)
+    proxy = _ops.field_scores(s.criterion, found, P.medium, G.medium, P.field, G.field, s.inlier_threshold,
+                              s.icp_threshold)
+    k = len(starts)
+    search_objective = float(proxy[:k].max())
+    dense_objective = float(proxy[k:].max()) if len(proxy) > k else search_objective
+    # the best distinct basins (a regular start before a dense neighbour on equal values), refined and compared
+    # on the medium points with exact distances; the best refined once more on all points
+    basins = _diverse(np.lexsort((np.arange(len(found)), -proxy)), found, s.refine_k, s)
+    basins = [i for i in basins if proxy[i] >= proxy[basins[0]] - s.refine_margin]
+    refined, _ = _ops.icp(found[basins], P.medium, G.medium, P.field, G.field, s.icp_threshold, s.icp_max_iter,
+                          s.icp_scale, s.icp_tolerance, bounds)
+    pred_tree = NearestIndex(P.final)
+    medium = [_exact(m, P.medium, G.medium, pred_tree, G.tree, s) for m in refined]
+    # the finalists refined on all points and compared by the criterion on them, exactly: what the metrics score
+    finalists = [int(i) for i in np.argsort(-np.asarray(medium), kind="stable")[:FINALISTS]]
+    near, _ = _ops.icp(refined[finalists], P.final, G.final, P.field, G.field, s.icp_threshold, s.icp_max_iter,
+                       s.icp_scale, s.icp_tolerance, bounds)
+    vals = [_exact(m, P.final, G.final, pred_tree, G.tree, s) for m in near]
+    best = int(np.argmax(vals))
+    # the last steps with exact correspondences (the fields' are within a voxel)
+    exact_p = _ops.ExactNearest(pred_tree, P.field.normals)
+    exact_g = _ops.ExactNearest(G.tree, G.field.normals)
+    final, _ = _ops.icp(near[best:best + 1], P.final, G.final, exact_p, exact_g, s.icp_threshold,
+                        s.icp_max_iter, s.icp_scale, s.icp_tolerance, bounds)
+    chosen = final[0]
+    sc = _ops.scales_of(chosen[None])[0]
+    return _finish(chosen, pred, gt_tree, s, n_cand + len(dense), n_sweep + len(every) + len(basins) + len(near) + 1,
+                   objective=vals[best], search_objective=search_objective, dense_objective=dense_objective,
+                   basin_gap=vals[best] - max(v for i, v in enumerate(vals) if i != best) if len(vals) > 1 else None,
+                   converged=bool(dense_objective <= search_objective + s.certify_tol),
+                   on_bound=bool(s.icp_scale and (sc <= bounds[0] * (1 + 1e-6) or sc >= bounds[1] * (1 - 1e-6))),
+                   scale_reference=float(s0), scale_bounds=(float(bounds[0]), float(bounds[1])))
 
-    def value(mat):
-        return _ops.criterion_value(s.criterion, *_ops.inlier_fractions(mat, P.medium, G.medium, P.tree, G.tree,
-                                                                          s.inlier_threshold))
 
-    best, best_val = None, -1.0
-    for i in starts:
-        mat = _ops.icp(P.medium, gt_pcd, inits[i], s.icp_threshold, s.icp_max_iter, s.icp_scale,
-                       s.search_icp_tolerance)
-        val = value(mat)
-        if val > best_val:
-            best, best_val = mat, val
-    final = _ops.icp(P.final, gt_final_pcd, best, s.icp_threshold, s.icp_max_iter, s.icp_scale, s.icp_tolerance)
-    if value(final) < best_val:  # the full-set refinement must not lose what the medium set found
-        final = best
-    return _finish(final, pred, gt_tree, s.inlier_threshold, n_cand, len(starts) + 1, s.mode, s.icp_scale)
+FINALISTS = 2  # basins refined on all points and compared exactly there
+
+
+def _scale_search(pred: np.ndarray, gt: np.ndarray, s: AlignSettings) -> tuple[float, tuple[float, float], float]:
+    """(scale reference s0, the ICP's scale bounds, the fields' reach) of a search."""
+    s0 = scale_reference(pred, gt, s.scale_reference)
+    bounds = (s0 * min(s.scales) / s.scale_margin, s0 * max(s.scales) * s.scale_margin)
+    return s0, bounds, max(s.coarse_threshold, s.icp_threshold, s.inlier_threshold)
+
+
+def _exact(matrix: np.ndarray, pred: np.ndarray, gt: np.ndarray, pred_tree, gt_tree, s: AlignSettings):
+    """The criterion's score (percent) with exact nearest neighbours: ``pred`` transformed against
+    ``gt_tree``'s points, ``gt`` against ``pred_tree``'s points transformed."""
+    d_f = gt_tree.distances(_ops.transform(matrix, pred))
+    d_b = pred_tree.distances(_ops.transform(np.linalg.inv(matrix), gt)) * _ops.scales_of(matrix[None])[0]
+    return float(_ops.score(s.criterion, d_f, d_b, s.inlier_threshold, s.icp_threshold))
 
 
 @dataclass(frozen=True, eq=False)
 class _Side:
-    """One point set's share of a search: ``medium``/``coarse``/``final`` subsamples (coarse drawn from
-    medium), a KD-tree of ``medium`` and a :class:`NearestField` of it truncated at the field's tau."""
+    """One point set's share of a search: ``coarse``/``medium``/``final`` subsamples (coarse and medium drawn
+    from final) and a :class:`NearestField` of ``final`` (with unit normals) valid to the search's largest
+    threshold."""
 
-    medium: np.ndarray
+    sweep: np.ndarray
     coarse: np.ndarray
+    medium: np.ndarray
     final: np.ndarray
-    tree: Any
     field: NearestField
+    tree: Any = None  # the exact index of ``final`` (the GT side's; built once per GT)
 
 
-def _side(points: np.ndarray, s: AlignSettings, tau: float, stream: int) -> _Side:
+def _side(points: np.ndarray, normals, s: AlignSettings, tau: float, cells: int, stream: int) -> _Side:
     rng = np.random.default_rng([s.seed, stream])
-    medium = _ops.subsample(points, s.medium_points, rng)
+    i_final = _ops.subsample_index(len(points), s.final_points, rng)
+    final = points[i_final]
+    medium = _ops.subsample(final, s.medium_points, rng)
     coarse = _ops.subsample(medium, s.coarse_points, rng)
-    final = _ops.subsample(points, s.final_points, rng)
-    return _Side(medium, coarse, final, NearestIndex(medium), NearestField(medium, tau))
+    sweep = _ops.subsample(coarse, s.sweep_points, rng)
+    nrm = _ops.unit_normals(final, None if normals is None else np.asarray(normals, np.float64)[i_final])
+    return _Side(sweep, coarse, medium, final, NearestField(final, tau, cells, normals=nrm))
 
 
-def _gt_side(gt: np.ndarray, s: AlignSettings):
-    """(GT side, open3d clouds of its medium and final sets, KD-tree of all GT points): the same for every prediction
-    aligned to this GT with these settings, so built once per process (``eval.gtcache.memo``; the last one is
-    the distance metrics' own index of these points, ``eval.gtcache.nn_index``)."""
+def _gt_side(gt: np.ndarray, normals, s: AlignSettings, tau: float):
+    """(GT side, exact index of all GT points): the same for every prediction aligned to this GT with these
+    settings, so built once per process (``eval.gtcache.memo``; the index is the distance metrics' own,
+    ``eval.gtcache.nn_index``)."""
     from svrbench.bench.eval.gtcache import array_key, memo, nn_index
 
+    nk = None if normals is None else array_key(np.asarray(normals, np.float64))
+    key = (array_key(gt), nk, s.sweep_points, s.medium_points, s.coarse_points, s.final_points, tau, s.field_cells,
+           s.seed)
     def build():
-        side = _side(gt, s, s.coarse_threshold, 1)
-        return side, _ops._pcd(side.medium), _ops._pcd(side.final)
+        side = _side(gt, normals, s, tau, s.field_cells, 1)
+        return _Side(side.sweep, side.coarse, side.medium, side.final, side.field, NearestIndex(side.final))
 
-    key = (array_key(gt), s.medium_points, s.coarse_points, s.final_points, s.coarse_threshold, s.seed)
-    return (*memo("align-gt", key, build), nn_index(gt))
+    return memo("align-gt", key, build), nn_index(gt)
 
 
-def _so3_starts(s: AlignSettings, P: _Side, G: _Side, c_pred, c_gt) -> tuple[np.ndarray, int]:
+def _so3_starts(s: AlignSettings, scales, P: _Side, G: _Side, mats) -> tuple[np.ndarray, int]:
     """Coarse to fine over SO(3) x scales: score the ``so3_steps`` grid, keep the ``top_k`` best at least
-    ``diversity_deg`` apart, re-score each on a 3^3 local grid of half the azimuth step, return the best
-    local candidate per start (K,4,4) and the number of candidates scored."""
-    rots = so3_grid(s.so3_steps)
-
-    def mats(rs, scales):
-        return np.stack([Similarity(sc, R, np.zeros(3)).anchored(c_pred, c_gt).matrix for R in rs for sc in scales])
-
-    inits = mats(rots, s.scales)
+    ``diversity_deg`` apart, re-score each on a 3^3 local grid of half the azimuth step; returns the best
+    local candidate per start (K,4,4), best first, and the number of candidates scored."""
+    inits = mats(so3_grid(s.so3_steps), scales)
     scores = _ops.coarse_scores(inits, P.coarse, G.coarse, P.field, G.field, s.coarse_threshold)
-    chosen: list[int] = []
-    for i in np.lexsort((np.arange(len(inits)), scores)):
-        Ri = inits[i][:3, :3] / np.cbrt(np.linalg.det(inits[i][:3, :3]))
-        if all(_angle_deg(Ri, inits[j][:3, :3] / np.cbrt(np.linalg.det(inits[j][:3, :3]))) >= s.diversity_deg
-               for j in chosen):
-            chosen.append(int(i))
-            if len(chosen) == s.top_k:
-                break
+    chosen = _diverse(np.lexsort((np.arange(len(inits)), scores)), inits, s.top_k, s)
     h = 180.0 / s.so3_steps[0]
     local = [euler_rotation(a, e, r) for a in (-h, 0, h) for e in (-h, 0, h) for r in (-h, 0, h)]
     out, n = [], len(inits)
     for i in chosen:
-        sc = float(np.cbrt(np.linalg.det(inits[i][:3, :3])))
-        R = inits[i][:3, :3] / sc
-        cand = mats([R @ d for d in local], (sc,))
+        sim = Similarity.from_matrix(inits[i])
+        cand = mats([sim.rotation @ d for d in local], (sim.scale,))
         sc_local = _ops.coarse_scores(cand, P.coarse, G.coarse, P.field, G.field, s.coarse_threshold)
         n += len(cand)
         out.append(cand[int(np.argmin(sc_local))])
@@ -409,11 +534,12 @@ def _so3_starts(s: AlignSettings, P: _Side, G: _Side, c_pred, c_gt) -> tuple[np.
 
 
 def naive_grid_align(pred_points: np.ndarray, gt_points: np.ndarray, scales: tuple[float, ...] | None = None,
-                     yaw_step_deg: float | None = None, *, settings: AlignSettings | None = None) -> Alignment:
-    """Baseline: ICP from every (scale, yaw [, mirror]) of the grid, keep the best by ``criterion``.
+                     yaw_step_deg: float | None = None, *, settings: AlignSettings | None = None,
+                     pred_normals: np.ndarray | None = None, gt_normals: np.ndarray | None = None) -> Alignment:
+    """Baseline: the same ICP from every (scale, yaw [, mirror]) of the grid on all ``final_points`` points,
+    the best by ``criterion`` with exact distances (no coarse pruning, no certificate: every start is run).
 
-    ``scales``/``yaw_step_deg`` override those of ``settings`` (default :class:`AlignSettings`);
-    ICP and scoring use up to ``settings.final_points`` points of each set, no coarse pruning.
+    ``scales``/``yaw_step_deg`` override those of ``settings`` (default :class:`AlignSettings`).
     """
     s = settings or AlignSettings()
     over = {k: v for k, v in (("scales", scales), ("yaw_step_deg", yaw_step_deg)) if v is not None}
@@ -421,18 +547,15 @@ def naive_grid_align(pred_points: np.ndarray, gt_points: np.ndarray, scales: tup
         s = AlignSettings(**{**{f.name: getattr(s, f.name) for f in fields(s)}, **over})
     pred = _check_points(pred_points, "pred points")
     gt = _check_points(gt_points, "gt points")
-    rng = np.random.default_rng(s.seed)
-    pred_f, gt_f = _ops.subsample(pred, s.final_points, rng), _ops.subsample(gt, s.final_points, rng)
-    tree_p, tree_g = NearestIndex(pred_f), NearestIndex(gt_f)
-    gt_pcd = _ops._pcd(gt_f)
-    grid = _grid(s)
+    s0, bounds, tau = _scale_search(pred, gt, s)
+    P = _side(pred, pred_normals, s, tau / bounds[0], PRED_FIELD_CELLS, 0)
+    G = _side(gt, gt_normals, s, tau, s.field_cells, 1)
     c_pred, c_gt = pred.mean(0), gt.mean(0)
-    best, best_val = None, -1.0
-    for sc, y, m in grid:
-        mat = _ops.icp(pred_f, gt_pcd, _ops.similarity(sc, y, m, c_pred, c_gt), s.icp_threshold, s.icp_max_iter,
-                       s.icp_scale, s.icp_tolerance)
-        val = _ops.criterion_value(s.criterion, *_ops.inlier_fractions(mat, pred_f, gt_f, tree_p, tree_g,
-                                                                         s.inlier_threshold))
-        if val > best_val:
-            best, best_val = mat, val
-    return _finish(best, pred, NearestIndex(gt), s.inlier_threshold, len(grid), len(grid))
+    mirrors = (False, True) if s.mirror else (False,)
+    inits = np.stack([_ops.similarity(s0 * f, y, m, c_pred, c_gt) for m in mirrors for y in s.yaws for f in s.scales])
+    found, _ = _ops.icp(inits, P.final, G.final, P.field, G.field, s.icp_threshold, s.icp_max_iter, s.icp_scale,
+                        s.icp_tolerance, bounds)
+    gt_tree, pred_tree = NearestIndex(gt), NearestIndex(P.final)
+    vals = [_exact(m, P.final, G.final, pred_tree, gt_tree, s) for m in found]
+    return _finish(found[int(np.argmax(vals))], pred, gt_tree, s, len(inits), len(inits),
+                   scale_reference=float(s0), scale_bounds=bounds)

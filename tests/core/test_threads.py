@@ -113,3 +113,30 @@ def test_the_onnx_session_takes_the_budget_and_its_outputs_do_not_depend_on_it(m
         x = np.random.default_rng(0).random(shape, dtype=np.float32)
         outs[n] = sess.run(None, {name: x})
     assert all(np.array_equal(a, b) for a, b in zip(outs[1], outs[2]))
+
+
+ALIGN_PROBE = """
+import hashlib, numpy as np
+from svrbench.bench.eval.align import AlignSettings, align
+rng = np.random.default_rng(7)
+gt = rng.normal(size=(6000, 3)) * [0.5, 0.3, 0.2]
+pred = (gt[::-1] + rng.normal(0, 0.01, gt.shape)) @ np.array([[0.8, 0, 0.6], [0, 1, 0], [-0.6, 0, 0.8]]).T * 1.3
+h = hashlib.sha1()
+for mode in ("yaw", "so3"):
+    a = align(pred, gt, AlignSettings(mode=mode, scales=(1.0,) if mode == "so3" else AlignSettings().scales,
+                                      final_points=4000, medium_points=2000))
+    h.update(a.matrix.tobytes())
+print(h.hexdigest())
+"""
+
+
+def test_the_alignment_does_not_depend_on_the_thread_budget():
+    """numpy's matrix products (OpenBLAS) and open3d's queries in the alignment give the same bits at 1 and 2
+    threads, so records are identical across executors and worker counts."""
+    out = {}
+    for n in ("1", "2"):
+        env = dict(os.environ, OMP_NUM_THREADS=n, OPENBLAS_NUM_THREADS=n)
+        r = subprocess.run([sys.executable, "-c", ALIGN_PROBE], env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        out[n] = r.stdout.strip().splitlines()[-1]
+    assert out["1"] == out["2"]

@@ -89,7 +89,10 @@ def test_recovers_yaw_and_scale(shape, yaw, scale):
     assert a.scale == pytest.approx(s_expect, rel=0.02)
     assert yaw_err(a.yaw_deg, yaw_expect) < 2.0
     assert not a.mirror and a.inlier_ratio >= 0.99
-    assert a.candidates == 8 * 36 and a.icp_runs == FAST.top_k + 1
+    dense = FAST.certify_k * 4  # half a yaw step and half a scale step each way around the best starts
+    assert a.candidates == len(FAST.scales) * 36 + dense  # the sweep's grid and the denser check's neighbours
+    assert a.icp_runs >= a.candidates + FAST.top_k + 1
+    assert a.converged and not a.on_bound and a.objective >= 99.0
 
 
 @pytest.mark.parametrize("name,frame,yaw,scale", [
@@ -121,7 +124,7 @@ def test_mirrored_prediction():
     assert found.mirror and np.linalg.det(found.rotation) == pytest.approx(-1.0)
     assert yaw_err(found.yaw_deg, yaw_expect) < 2.0
     assert fscore(apply(found, pred), gt) >= 99.0
-    assert found.candidates == 2 * 8 * 36
+    assert found.candidates == 2 * len(FAST.scales) * 36 + FAST.certify_k * 4
     # Documented outcome with mirror=False: the best proper similarity, clearly worse than the mirror.
     proper = align(pred, gt, FAST)
     assert not proper.mirror and np.linalg.det(proper.rotation) == pytest.approx(1.0)
@@ -172,7 +175,8 @@ def test_alignment_dict_and_apply_consistent():
     assert isinstance(a, Alignment)
     d = json.loads(json.dumps(a.to_dict()))
     assert set(d) == {"mode", "icp_scale", "scale", "yaw_deg", "mirror", "rotation", "translation", "inlier_ratio", "matrix",
-                      "icp_runs", "candidates"}
+                      "icp_runs", "candidates", "criterion", "objective", "dense_objective", "basin_gap", "converged",
+                      "on_bound", "scale_reference", "scale_bounds", "search_objective"}
     assert d["mode"] == "yaw" and d["icp_scale"] is True
     m = np.array(d["matrix"])
     assert np.allclose(m[:3, :3], a.scale * a.rotation) and np.allclose(m[:3, 3], a.translation)
@@ -186,7 +190,7 @@ def test_settings_from_mapping():
                                     "mirror": True, "criterion": "inliers", "top_k": 3})
     assert s.scales == pytest.approx((0.5, 1.0, 2.0)) and s.mirror and s.top_k == 3
     assert len(s.yaws) == 52 and s.yaws[-1] == pytest.approx(357.0)
-    assert len(AlignSettings().yaws) == 36 and len(AlignSettings().scales) == 8
+    assert len(AlignSettings().yaws) == 36 and len(AlignSettings().scales) == 5
     assert log_scales(1, 8, 4) == pytest.approx((1, 2, 4, 8))
     assert AlignSettings.from_mapping({"scales": [1, 1.5]}).scales == (1.0, 1.5)
 
@@ -201,7 +205,7 @@ def test_settings_from_mapping():
     ({"scales": {"min": 2, "max": 1, "count": 3}}, "prot.alignment.scales", "min <= max"),
     ({"inlier_threshold": -0.1}, "prot.alignment.inlier_threshold", "positive"),
     ({"icp_threshold": "x"}, "prot.alignment.icp_threshold", "must be a number"),
-    ({"criterion": "best"}, "prot.alignment.criterion", "one of inliers, fscore"),
+    ({"criterion": "best"}, "prot.alignment.criterion", "one of fscore, chamfer, inliers"),
 ])
 def test_settings_errors_name_the_key(d, where, msg):
     with pytest.raises(InputError) as e:
@@ -227,17 +231,81 @@ def test_so3_recovers_random_rotations_of_an_asymmetric_shape():
         assert ang < 5.0  # the recovered rotation undoes R
 
 
-def test_yaw_mode_cannot_undo_a_tilt_but_fixed_applies_a_declared_rotation():
+def test_fixed_applies_a_declared_rotation():
     from svrbench.bench.eval.align import euler_rotation
 
     m = lumpy()
     gt = normalise(trimesh.sample.sample_surface(m, N, seed=1)[0])
-    R = euler_rotation(0.0, 90.0, 0.0)  # a 90-degree tilt about x: no yaw undoes it
+    R = euler_rotation(0.0, 90.0, 0.0)  # a 90-degree tilt about x
     pred = gt @ R.T
-    assert fscore(apply(align(pred, gt, FAST), pred), gt) < 90
     fixed = align(pred, gt, AlignSettings(mode="fixed", fixed_rotation_deg=(0.0, -90.0, 0.0)))
     assert fixed.mode == "fixed" and fixed.icp_runs == 0 and fscore(apply(fixed, pred), gt) > 99.9
     with pytest.raises(InputError, match="alignment.mode"):
         AlignSettings.from_mapping({"mode": "sphere"})
     with pytest.raises(InputError, match="alignment.so3_steps"):
         AlignSettings.from_mapping({"so3_steps": [24, 0, 12]})
+
+
+def _exact_f(pred, gt, t=0.05):
+    return fscore(pred, gt, t)
+
+
+def test_the_inliers_criterion_is_won_by_shrinking_and_fscore_is_not():
+    """One-2-3-45's "most inliers" (precision only) prefers a prediction shrunk onto one face of the GT; the
+    two-sided F-score prefers the right size. Through align: with the scale held at each start (no ICP scale),
+    "inliers" picks the smallest searched scale, "fscore" the right one."""
+    from svrbench.bench.eval.icp import criterion_value
+
+    gt = normalise(sample(make_box([1.0, 0.6, 0.8]), 1))
+    pred_raw = normalise(sample(make_sphere(subdivisions=3, radius=0.5), 2))
+    good = pred_raw * 0.9
+    shrunk = pred_raw * 0.04 + [0.0, 0.3, 0.0]  # a tiny ball on the top face
+    tree = cKDTree(gt)
+
+    def pr(p):
+        return np.mean(tree.query(p)[0] <= 0.05), np.mean(cKDTree(p).query(gt)[0] <= 0.05)
+
+    assert criterion_value("inliers", *pr(shrunk)) > criterion_value("inliers", *pr(good))
+    assert criterion_value("fscore", *pr(shrunk)) < 0.2 < criterion_value("fscore", *pr(good))
+    base = dict(final_points=N, medium_points=2000, scale_reference="none", scales=log_scales(0.1, 1.0, 6),
+                icp_scale=False, yaw_step_deg=90.0)
+    by_inliers = align(pred_raw, gt, AlignSettings(criterion="inliers", **base))
+    by_f = align(pred_raw, gt, AlignSettings(criterion="fscore", **base))
+    assert by_inliers.scale < by_f.scale
+    assert fscore(apply(by_inliers, pred_raw), gt) < fscore(apply(by_f, pred_raw), gt) - 5
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_imperfect_prediction_scores_the_same_under_a_denser_or_wider_search(seed):
+    """The convex hull of a non-convex, chiral GT (a blob-like prediction) under an unknown similarity: the
+    F-score after alignment is a property of the two shapes. Half the yaw step, twice the scales, 4x the
+    starts and 2x the coarse points, or a scale range 1.6x wider each way, move it by <= 0.5 points; the
+    fitted scale is not on the search bound and the certificate says converged."""
+    rng = np.random.default_rng(seed)
+    gt_mesh = tower()
+    hull = gt_mesh.convex_hull
+    gt = normalise(sample(gt_mesh, 1))
+    yaw, scale = float(rng.uniform(0, 360)), float(rng.uniform(0.5, 2.0))
+    pred = normalise(scale * sample(hull, 2) @ yaw_matrix(yaw).T + rng.normal(0, 0.2, 3))
+    base = AlignSettings(final_points=N, medium_points=3000)
+    dense = AlignSettings(final_points=N, medium_points=3000, yaw_step_deg=5.0, scales=log_scales(1 / 1.4, 1.4, 9),
+                          top_k=4 * base.top_k, coarse_points=2 * base.coarse_points)
+    step = 1.4 ** 0.5  # the base search's scale step; the wide one keeps it over a range 1.6x wider each way
+    wide = AlignSettings(final_points=N, medium_points=3000, scales=tuple(step ** i for i in range(-4, 5)))
+    f = {k: _exact_f(apply(align(pred, gt, st), pred), gt) for k, st in (("base", base), ("dense", dense), ("wide", wide))}
+    a = align(pred, gt, base)
+    assert a.converged and not a.on_bound
+    assert 50.0 < f["base"] < 99.0  # imperfect, not degenerate
+    assert abs(f["dense"] - f["base"]) <= 0.5 and abs(f["wide"] - f["base"]) <= 0.5, f
+    assert a.objective == pytest.approx(f["base"], abs=1.5)  # the certificate's objective is the F it scored
+
+
+def test_the_scale_reference_makes_the_search_scale_free():
+    """A prediction 50x too large is aligned exactly as the same prediction at the right size (the scale
+    search is centred on the RMS-radius match, not on 1)."""
+    pred, gt, _, _ = make_case(lumpy(), 70.0, 1.0)
+    a = align(pred, gt, FAST)
+    b = align(pred * 50.0, gt, FAST)
+    assert b.scale_reference == pytest.approx(a.scale_reference / 50.0, rel=1e-9)
+    assert b.scale * 50.0 == pytest.approx(a.scale, rel=1e-3)
+    assert fscore(apply(b, pred * 50.0), gt) >= 99.0

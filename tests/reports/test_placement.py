@@ -26,14 +26,14 @@ from svrbench.reports.run import load_run
 
 ALIGNING = [n for n in protocol_names() if load_protocol(n).alignment is not None]
 POINTS = 8000  # surface samples and final alignment points (the protocols' own counts are 10k-20k)
-# Max distance of the placed oracle's vertices from the GT surface points they came from, in units of the GT's
-# longest bbox side. The alignment limits this, not the placement: point-to-point ICP on two independent sample
-# sets gave 6e-4 .. 2.5e-3 here with the alignment at d24a212 (2e-4 .. 5.5e-3 with 16k points; more ICP
-# iterations did not help) and 1.6e-3 .. 9.1e-3 with the alignment being rewritten, so the asked 1e-3 cannot
-# be asserted. 2e-2 is still far below what a wrong placement gives (the report's old re-derivation put an
-# aligned oracle 9.5 % off on matchpropmesh_gso's gt_rotation, 26 % on zeroshape's normalisation); the placement
-# itself is checked exactly, against the stored transform and independently computed normalisations, above it.
-ORACLE_TOL = 2e-2
+# Max distance of the placed oracle's vertices from the GT vertices they came from, in units of the GT's longest
+# bbox side. The alignment limits this, not the placement: its last ICP steps take exact correspondences on two
+# independent sample sets, which puts the oracle 1.3e-4 off (9.3e-4 for matchpropmesh, rotation only, each mesh
+# normalised by its own box); point-to-point ICP at d24a212 gave 6e-4 .. 2.5e-3. A wrong placement is far outside
+# this (the report's old re-derivation put an aligned oracle 9.5 % off on matchpropmesh_gso's gt_rotation, 26 % on
+# zeroshape's normalisation); the placement itself is checked exactly above, against the stored transform and
+# independently computed normalisations.
+ORACLE_TOL = 2e-3
 SAME_TOL = 1e-9  # the report's placement vs the stored pred_to_gt on the mesh as loaded, in GT sizes
 
 
