@@ -440,12 +440,16 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
                        s.icp_scale, s.icp_tolerance, bounds)
     vals = [_exact(m, P.final, G.final, pred_tree, G.tree, s) for m in near]
     best = int(np.argmax(vals))
-    # the last steps with exact correspondences (the fields' are within a voxel)
+    # the last steps with exact correspondences (the fields' are within a voxel), from the medium points
     exact_p = _ops.ExactNearest(pred_tree, P.field.normals)
     exact_g = _ops.ExactNearest(G.tree, G.field.normals)
-    final, _ = _ops.icp(near[best:best + 1], P.final, G.final, exact_p, exact_g, s.icp_threshold,
-                        s.icp_max_iter, s.icp_scale, s.icp_tolerance, bounds)
-    chosen = final[0]
+    final, _ = _ops.icp(near[best:best + 1], P.medium, G.medium, exact_p, exact_g, s.icp_threshold,
+                        min(EXACT_STEPS, s.icp_max_iter), s.icp_scale, s.icp_tolerance, bounds)
+    polished = _exact(final[0], P.final, G.final, pred_tree, G.tree, s)
+    if polished >= vals[best]:  # kept only where it does not lose what the comparison chose
+        chosen, vals[best] = final[0], polished
+    else:
+        chosen = near[best]
     sc = _ops.scales_of(chosen[None])[0]
     return _finish(chosen, pred, gt_tree, s, n_cand + len(dense), n_sweep + len(every) + len(basins) + len(near) + 1,
                    objective=vals[best], search_objective=search_objective, dense_objective=dense_objective,
@@ -456,6 +460,7 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
 
 
 FINALISTS = 2  # basins refined on all points and compared exactly there
+EXACT_STEPS = 8  # ICP iterations with exact correspondences at the end (each queries every point both ways)
 
 
 def _scale_search(pred: np.ndarray, gt: np.ndarray, s: AlignSettings) -> tuple[float, tuple[float, float], float]:

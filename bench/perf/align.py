@@ -29,30 +29,6 @@ from _common import RESULTS, SHARED_DATA as DATA  # noqa: E402  (script director
 FRAMES = {"gso": "z-up", "furniture": "y-up", "classic": "y-up"}
 
 
-PRESET = """## Recommended `one2345_approx` preset (approximate: One-2-3-45's alignment code is unpublished)
-
-```toml
-[alignment]
-scales = { min = 0.65, max = 1.55, count = 8 }  # residual scale after both sets are normalised
-yaw_step_deg = 10.0
-mirror = false
-inlier_threshold = 0.05       # the paper's F-score threshold; also the selection threshold
-criterion = "inliers"         # the paper: "the most inliers" (pred points within the threshold)
-icp_threshold = 0.1           # ICP max correspondence distance (longest side 1)
-icp_max_iter = 50
-icp_scale = true              # unknown in the paper; the scale grid alone is 13% apart
-coarse_points = 1000
-medium_points = 5000
-final_points = 20000
-top_k = 6
-seed = 0
-```
-Unknowns exposed as settings: scale range and count, yaw step, inlier definition, whether ICP fits
-scale. `criterion = "fscore"` (the default elsewhere) is safer: with 25% of the prediction cut away
-(`--crop 0.25 --skip-naive`, 29 meshes) "inliers" picked a wrong pose on 2 meshes (sofa_03 F 55,
-SHAPE_SORTER F 61) where "fscore" got 90 and 90. `naive_grid = true` runs the paper-literal full
-grid of ICPs (slow).
-"""
 
 
 def normalise(p: np.ndarray) -> np.ndarray:
@@ -151,11 +127,11 @@ def main(argv=None) -> int:
         f"Python {platform.python_version()}.", "",
         f"Per mesh: two independent {args.points}-point samples (pred gets N(0, {args.noise}) noise), random yaw, "
         "scale 0.3–3 and ±0.1 translation on the pred, both normalised (bbox centre, longest side 1). "
-        f"`align` = default AlignSettings (8 scales × 36 yaws scored on 1k points, top 6 ICPs on 5k, final ICP "
-        f"on 20k, criterion fscore); `align(inliers)` = the same with criterion \"inliers\"; naive = ICP from all "
-        f"8 × 36 = 288 starts on {args.naive_points} points each (fewer points than `align`'s final ICP, which "
-        "favours the baseline's time), pick best fscore. F = F-score@0.05 in percent (<=), both ways, on all points.",
-        "", header, "|" + "---|" * 10, *[r["line"] for r in rows], summary, "", PRESET])
+        f"`align` = default AlignSettings (the certified search of bench/eval/align.py: 5 scales × 36 yaws swept, "
+        f"the best starts to convergence, basins compared exactly, criterion fscore); `align(inliers)` = the same with "
+        f"criterion \"inliers\"; naive = the same ICP from all 5 × 36 = 180 starts on {args.naive_points} points each, "
+        "pick best fscore. F = F-score@0.05 in percent (<=), both ways, on all points.",
+        "", header, "|" + "---|" * 10, *[r["line"] for r in rows], summary])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(f"wrote {args.out}")

@@ -14,8 +14,8 @@ Reads the predictions of a finished run of CONFIG (``<out>/work/<label>/<item>/r
 - ``wide``: the searched scale factors extended at the same step to cover a range at least 1.6x wider each
   way (a single factor f becomes f / 1.6, f, 1.6 f).
 
-Prints and writes, per variant: how many cells move by more than 0.5 and 1 F point (F at the protocol's
-first threshold), the largest move, the mean F, and alignment ms a cell (median); and per run: how many
+Prints and writes, per variant: how many cells move by more than 0.5 and 1 F point (F at the alignment's
+inlier threshold when the protocol reports it), the largest move, the mean F, and alignment ms a cell (median); and per run: how many
 cells are certified converged and how many end with their scale on the search bound.
 """
 
@@ -88,6 +88,9 @@ def main(argv=None) -> int:
     ap.add_argument("--protocol", default="one2345_approx")
     ap.add_argument("--methods", default="oracle,hull1v,ellipsoid,occnet-procedural-ours")
     ap.add_argument("--limit", type=int, default=0, help="first N items only (0: all)")
+    ap.add_argument("--threshold", type=float, default=None,
+                    help="the F threshold reported (default: the alignment's inlier_threshold if the protocol reports it, "
+                         "else its first)")
     ap.add_argument("--old", default=None, help="an earlier run directory with records of the same cells")
     ap.add_argument("--results", default="align_stability.md", help="file name under bench/perf/results")
     a = ap.parse_args(argv)
@@ -99,7 +102,9 @@ def main(argv=None) -> int:
     if proto.alignment is None:
         print(f"protocol {a.protocol} does not align", file=sys.stderr)
         return 2
-    thr = repr(float(proto.metrics.fscore_thresholds[0]))
+    ths = [float(t) for t in proto.metrics.fscore_thresholds]
+    want = a.threshold if a.threshold is not None else proto.alignment.inlier_threshold
+    thr = repr(want if want in ths else ths[0])
     protos = {"protocol": proto, **{k: replace(proto, alignment=v) for k, v in variants(proto.alignment).items()}}
     rows = []
     for label, iid, pred, gt in cells(a.config, a.methods.split(","), a.limit):
@@ -118,7 +123,7 @@ def main(argv=None) -> int:
         return 2
     n = len(rows)
     cmd = (f"python bench/perf/align_stability.py --config {a.config} --protocol {a.protocol} --methods {a.methods}"
-           + (f" --limit {a.limit}" if a.limit else "") + (f" --old {a.old}" if a.old else ""))
+           + (f" --limit {a.limit}" if a.limit else "") + (f" --threshold {a.threshold}" if a.threshold else "") + (f" --old {a.old}" if a.old else ""))
     lines = [f"# Alignment stability of `{a.protocol}` (version {proto.version}): {n} cells ({a.methods} on the run "
              f"of `{a.config}`)", "", f"Command: `{cmd}`",
              f"Machine: {os.cpu_count()} CPUs, one process; {time.strftime('%Y-%m-%d %H:%M')}; F@{thr} in percent; "
