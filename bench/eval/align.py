@@ -235,16 +235,8 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
         steps = [Similarity.yaw(a).rotation for a in (h, -h)]
         top = _diverse(order, swept, s.top_k, s)
         starts, centres = swept[top], inits[top]
-    # the certificate's denser check: neighbours of the best starts half a step away in rotation (and scale)
-    half = math.sqrt(scales[1] / scales[0]) if len(scales) > 1 else None
-    dense = []
-    for m in centres[:s.certify_k]:
-        sim = Similarity.from_matrix(m)
-        nb = [(sim.rotation @ d if s.mode == "so3" else d @ sim.rotation, sim.scale) for d in steps]
-        if half is not None:
-            nb += [(sim.rotation, sim.scale * f) for f in (half, 1 / half)]
-        dense += [Similarity(sc, R, np.zeros(3)).anchored(c_pred, c_gt).matrix for R, sc in nb]
-    every = np.concatenate([starts, np.stack(dense)]) if dense else starts
+    dense = _denser_neighbours(centres[:s.certify_k], steps, scales, s.mode, c_pred, c_gt)
+    every = np.concatenate([starts, dense]) if len(dense) else starts
     found, _ = _ops.icp(every, P.coarse, G.coarse, P.field, G.field, s.icp_threshold, s.icp_max_iter, s.icp_scale,
                         s.search_icp_tolerance, bounds)
     proxy = _ops.field_scores(s.criterion, found, P.medium, G.medium, P.field, G.field, s.inlier_threshold,
@@ -252,37 +244,58 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
     k = len(starts)
     search_objective = float(proxy[:k].max())
     dense_objective = float(proxy[k:].max()) if len(proxy) > k else search_objective
-    # the best distinct basins (a regular start before a dense neighbour on equal values), refined and compared
-    # on the medium points with exact distances
+    chosen, vals, best, runs = _refine_best(found, proxy, P, G, s, bounds)
+    sc = _ops.scales_of(chosen[None])[0]
+    return _finish(chosen, pred, gt_tree, s, n_cand + len(dense), n_sweep + len(every) + runs,
+                   objective=vals[best], search_objective=search_objective, dense_objective=dense_objective,
+                   basin_gap=vals[best] - max(v for i, v in enumerate(vals) if i != best) if len(vals) > 1 else None,
+                   converged=bool(dense_objective <= search_objective + s.certify_tol),
+                   on_bound=bool(s.icp_scale and (sc <= bounds[0] * (1 + 1e-6) or sc >= bounds[1] * (1 - 1e-6))),
+                   scale_reference=float(s0), scale_bounds=(float(bounds[0]), float(bounds[1])))
+
+
+def _denser_neighbours(centres: np.ndarray, steps: list[np.ndarray], scales, mode: str, c_pred, c_gt) -> np.ndarray:
+    """(K,4,4) the certificate's denser check: each centre (a similarity) turned by every rotation of
+    ``steps`` (half the search's step; about the start's own axes in so3 mode, about +Y in yaw mode) and, when
+    several scales are searched, scaled by half the scale step each way."""
+    half = math.sqrt(scales[1] / scales[0]) if len(scales) > 1 else None
+    out = []
+    for m in centres:
+        sim = Similarity.from_matrix(m)
+        nb = [(sim.rotation @ d if mode == "so3" else d @ sim.rotation, sim.scale) for d in steps]
+        if half is not None:
+            nb += [(sim.rotation, sim.scale * f) for f in (half, 1 / half)]
+        out += [Similarity(sc, R, np.zeros(3)).anchored(c_pred, c_gt).matrix for R, sc in nb]
+    return np.stack(out) if out else np.zeros((0, 4, 4))
+
+
+def _refine_best(found: np.ndarray, proxy: np.ndarray, P: "_Side", G: "_Side", s: AlignSettings, bounds):
+    """(chosen (4,4), the finalists' exact scores, the index of the best, ICP starts run) from the search's
+    results ``found`` (K,4,4) and their field scores ``proxy``: the best distinct basins (a regular start
+    before a dense neighbour on equal values, within ``refine_margin`` of the best) refined on the medium
+    points and compared there exactly; the best :data:`FINALISTS` refined on all points and compared exactly on
+    them (what the metrics score); the winner's last :data:`EXACT_STEPS` steps with exact correspondences, kept
+    only where they do not lose the criterion."""
     basins = _diverse(np.lexsort((np.arange(len(found)), -proxy)), found, s.refine_k, s)
     basins = [i for i in basins if proxy[i] >= proxy[basins[0]] - s.refine_margin]
     refined, _ = _ops.icp(found[basins], P.medium, G.medium, P.field, G.field, s.icp_threshold, s.icp_max_iter,
                           s.icp_scale, s.icp_tolerance, bounds)
     pred_tree = NearestIndex(P.final)
     medium = [_exact(m, P.medium, G.medium, pred_tree, G.tree, s) for m in refined]
-    # the finalists refined on all points and compared by the criterion on them, exactly: what the metrics score
     finalists = [int(i) for i in np.argsort(-np.asarray(medium), kind="stable")[:FINALISTS]]
     near, _ = _ops.icp(refined[finalists], P.final, G.final, P.field, G.field, s.icp_threshold, s.icp_max_iter,
                        s.icp_scale, s.icp_tolerance, bounds)
     vals = [_exact(m, P.final, G.final, pred_tree, G.tree, s) for m in near]
     best = int(np.argmax(vals))
-    # the last steps with exact correspondences (the fields' are within a voxel), from the medium points
     exact_p = _ops.ExactNearest(pred_tree, P.field.normals)
     exact_g = _ops.ExactNearest(G.tree, G.field.normals)
     final, _ = _ops.icp(near[best:best + 1], P.medium, G.medium, exact_p, exact_g, s.icp_threshold,
                         min(EXACT_STEPS, s.icp_max_iter), s.icp_scale, s.icp_tolerance, bounds)
     polished = _exact(final[0], P.final, G.final, pred_tree, G.tree, s)
-    if polished >= vals[best]:  # kept only where it does not lose what the comparison chose
+    chosen = near[best]
+    if polished >= vals[best]:
         chosen, vals[best] = final[0], polished
-    else:
-        chosen = near[best]
-    sc = _ops.scales_of(chosen[None])[0]
-    return _finish(chosen, pred, gt_tree, s, n_cand + len(dense), n_sweep + len(every) + len(basins) + len(near) + 1,
-                   objective=vals[best], search_objective=search_objective, dense_objective=dense_objective,
-                   basin_gap=vals[best] - max(v for i, v in enumerate(vals) if i != best) if len(vals) > 1 else None,
-                   converged=bool(dense_objective <= search_objective + s.certify_tol),
-                   on_bound=bool(s.icp_scale and (sc <= bounds[0] * (1 + 1e-6) or sc >= bounds[1] * (1 - 1e-6))),
-                   scale_reference=float(s0), scale_bounds=(float(bounds[0]), float(bounds[1])))
+    return chosen, vals, best, len(basins) + len(near) + 1
 
 
 FINALISTS = 2  # basins refined on all points and compared exactly there
@@ -306,8 +319,8 @@ def _exact(matrix: np.ndarray, pred: np.ndarray, gt: np.ndarray, pred_tree, gt_t
 
 @dataclass(frozen=True, eq=False)
 class _Side:
-    """One point set's share of a search: ``coarse``/``medium``/``final`` subsamples (coarse and medium drawn
-    from final) and a :class:`NearestField` of ``final`` (with unit normals) valid to the search's largest
+    """One point set's share of a search: ``sweep``/``coarse``/``medium``/``final`` subsamples (each drawn from
+    the next) and a :class:`NearestField` of ``final`` (with unit normals) valid to the search's largest
     threshold."""
 
     sweep: np.ndarray
