@@ -61,6 +61,18 @@ def make_asym_mesh():
         trimesh.creation.cylinder(radius=0.08, height=0.5).apply_translation([-0.1, -0.2, -0.3])])
 
 
+def make_bumped_box():
+    """An asymmetric watertight solid (a box with an off-centre sphere and a cylinder), longest side about 1."""
+    import trimesh
+
+    a = trimesh.creation.box((1.0, 0.4, 0.3))
+    b = trimesh.creation.icosphere(3, 0.25)
+    b.apply_translation((0.35, 0.25, 0.0))
+    c = trimesh.creation.cylinder(0.08, 0.5)
+    c.apply_translation((-0.35, 0.0, 0.2))
+    return trimesh.util.concatenate([a, b, c])
+
+
 @pytest.fixture
 def sphere():
     """Unit icosphere (radius 1, 3 subdivisions: 1280 faces); :func:`make_sphere` for other sizes."""

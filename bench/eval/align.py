@@ -49,7 +49,7 @@ units of the (normalised) inputs. Deterministic for a given ``seed``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -353,7 +353,7 @@ def _gt_side(gt: np.ndarray, normals, s: AlignSettings, tau: float):
            s.seed)
     def build():
         side = _side(gt, normals, s, tau, s.field_cells, 1)
-        return _Side(side.sweep, side.coarse, side.medium, side.final, side.field, NearestIndex(side.final))
+        return replace(side, tree=NearestIndex(side.final))
 
     return memo("align-gt", key, build), nn_index(gt)
 

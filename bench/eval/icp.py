@@ -61,7 +61,7 @@ def transform(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 def scales_of(matrices: np.ndarray) -> np.ndarray:
-    """(K,) uniform scale |det|^(1/3) of each similarity (K,4,4)."""
+    """(K,) uniform scale |det|^(1/3) of each similarity (K,4,4) or its linear block (K,3,3)."""
     return np.abs(np.linalg.det(matrices[:, :3, :3])) ** (1.0 / 3.0)
 
 
@@ -111,21 +111,18 @@ class ExactNearest:
         return d.reshape(q.shape[:-1]), j.reshape(q.shape[:-1])
 
 
-def two_way(matrices: np.ndarray, pred_q: np.ndarray, gt_q: np.ndarray, pred_field, gt_field,
-            with_index: bool = False):
+def two_way(matrices: np.ndarray, pred_q: np.ndarray, gt_q: np.ndarray, pred_field, gt_field):
     """Field distances of every candidate similarity (K,4,4), in GT units: ``(d_f (K,N), d_b (K,M))``.
 
     d_f: each transformed ``pred_q`` point to its field point of the GT (``gt_field``); d_b: each ``gt_q``
     point to the transformed prediction, looked up in ``pred_field`` after the inverse similarity and
-    multiplied by the candidate's scale. With ``with_index`` also the field indices ``(j_f, j_b)``.
+    multiplied by the candidate's scale.
     """
     lin, t = matrices[:, :3, :3], matrices[:, :3, 3]
     fwd = pred_q @ lin.transpose(0, 2, 1) + t[:, None, :]  # (K,N,3); matmul: ~5x einsum's speed here
-    d_f, j_f = gt_field.nearest(fwd)
+    d_f = gt_field.nearest(fwd)[0]
     back = (gt_q[None, :, :] - t[:, None, :]) @ np.linalg.inv(lin).transpose(0, 2, 1)
-    d_b, j_b = pred_field.nearest(back)
-    d_b = d_b * scales_of(matrices)[:, None]
-    return (d_f, d_b, j_f, j_b) if with_index else (d_f, d_b)
+    return d_f, pred_field.nearest(back)[0] * scales_of(matrices)[:, None]
 
 
 def coarse_scores(matrices: np.ndarray, pred_q: np.ndarray, gt_q: np.ndarray, pred_field, gt_field,
@@ -230,7 +227,7 @@ def icp(inits: np.ndarray, pred_q: np.ndarray, gt_q: np.ndarray, pred_field, gt_
         if len(active) == 0:
             break
         A, tt = lin[active], t[active]
-        sc = np.abs(np.linalg.det(A)) ** (1.0 / 3.0)
+        sc = scales_of(A)
         x_f = pred_q @ A.transpose(0, 2, 1) + tt[:, None, :]
         d_f, j_f = gt_field.nearest(x_f)
         n_f = gt_field.normals[j_f]

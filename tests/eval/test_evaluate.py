@@ -12,19 +12,10 @@ from svrbench.bench.cli import main
 from svrbench.bench.eval.geometry import evaluate_files, evaluate_meshes
 from svrbench.bench.eval.protocol import load_protocol
 from svrbench.datasets import mesh_from_arrays
+from conftest import make_bumped_box
 
 KEYS = {"accuracy", "completeness", "chamfer_l1", "chamfer_l2", "fscore", "normal_consistency", "hausdorff",
         "volume_iou"}
-
-
-def asym_mesh():
-    """An asymmetric watertight shape (box + offset sphere + cylinder), longest side about 1."""
-    a = trimesh.creation.box((1.0, 0.4, 0.3))
-    b = trimesh.creation.icosphere(3, 0.25)
-    b.apply_translation((0.35, 0.25, 0.0))
-    c = trimesh.creation.cylinder(0.08, 0.5)
-    c.apply_translation((-0.35, 0.0, 0.2))
-    return trimesh.util.concatenate([a, b, c])
 
 
 def save(mesh, path):
@@ -39,7 +30,7 @@ def cli_json(*args, capsys):
 
 
 def test_contract_keys_and_identity(tmp_path, capsys):
-    gt = save(asym_mesh(), tmp_path / "gt.ply")
+    gt = save(make_bumped_box(), tmp_path / "gt.ply")
     code, res, _ = cli_json(gt, gt, "--protocol", "onet", "--samples", "20000", capsys=capsys)
     assert code == 0 and res["status"] == "ok" and res["protocol"] == "onet"
     assert set(res["metrics"]) >= KEYS
@@ -51,7 +42,7 @@ def test_contract_keys_and_identity(tmp_path, capsys):
 
 
 def test_metrics_flag_computes_only_those(tmp_path, capsys):
-    gt = save(asym_mesh(), tmp_path / "gt.obj")
+    gt = save(make_bumped_box(), tmp_path / "gt.obj")
     code, res, _ = cli_json(gt, gt, "--metrics", "chamfer,fscore", "--fscore-thresholds", "0.02,0.05",
                             "--samples", "5000", capsys=capsys)
     m = res["metrics"]
@@ -61,7 +52,7 @@ def test_metrics_flag_computes_only_those(tmp_path, capsys):
 
 
 def test_readable_table_without_json(tmp_path, capsys):
-    gt = save(asym_mesh(), tmp_path / "gt.ply")
+    gt = save(make_bumped_box(), tmp_path / "gt.ply")
     assert main(["evaluate", gt, gt, "--samples", "2000"]) == 0
     out = capsys.readouterr().out
     assert "chamfer_l1" in out and "fscore@0.01" in out
@@ -76,7 +67,7 @@ def test_readable_table_without_json(tmp_path, capsys):
     (b"this is not a mesh at all", ""),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, content, problem):
-    gt = save(asym_mesh(), tmp_path / "gt.ply")
+    gt = save(make_bumped_box(), tmp_path / "gt.ply")
     bad = tmp_path / "bad.ply"
     bad.write_bytes(content)
     r = subprocess.run([sys.executable, "-m", "svrbench.bench", "evaluate", str(bad), gt, "--json"],
@@ -88,7 +79,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, content, problem):
 
 
 def test_missing_file_and_unknown_protocol(tmp_path, capsys):
-    gt = save(asym_mesh(), tmp_path / "gt.ply")
+    gt = save(make_bumped_box(), tmp_path / "gt.ply")
     assert main(["evaluate", str(tmp_path / "nope.obj"), gt]) == 2
     assert "nope.obj: file not found" in capsys.readouterr().err
     assert main(["evaluate", gt, gt, "--protocol", "onte"]) == 2
@@ -99,7 +90,7 @@ def test_missing_file_and_unknown_protocol(tmp_path, capsys):
 # spacing 1.2e-10, so the input already differs by ~1e-4 relative before svrbench sees it.)
 @pytest.mark.parametrize("offset,scale", [(1e6, 1.0), (0.0, 1e-6), (0.0, 1e6), (-1e6, 1e6)])
 def test_far_offsets_and_extreme_scales_do_not_change_metrics(offset, scale):
-    base = asym_mesh()
+    base = make_bumped_box()
     pred = base.copy()
     pred.apply_translation((0.01, 0.02, 0.0))
     proto = load_protocol("onet").with_overrides(samples=20000)
@@ -132,7 +123,7 @@ def test_concentric_spheres_end_to_end(tmp_path):
 
 
 def test_mirrored_prediction_with_declared_frame(tmp_path, capsys):
-    m = asym_mesh()
+    m = make_bumped_box()
     mirrored = m.copy()
     mirrored.vertices[:, 0] *= -1
     mirrored.invert()
@@ -146,7 +137,7 @@ def test_mirrored_prediction_with_declared_frame(tmp_path, capsys):
 
 @pytest.mark.parametrize("yaw,scale", [(37.0, 0.3), (180.0, 3.0), (271.0, 1.7)])
 def test_one2345_alignment_recovers_yaw_and_scale(yaw, scale, tmp_path, capsys):
-    m = asym_mesh()
+    m = make_bumped_box()
     pred = m.copy()
     rot = trimesh.transformations.rotation_matrix(np.radians(yaw), [0, 1, 0])
     pred.apply_transform(rot)
@@ -221,7 +212,7 @@ def test_trace_steps_are_scored_on_the_protocols_geometry_metrics(tmp_path):
 def test_item_id_selects_the_per_object_gt_rotation(tmp_path, capsys):
     """syncdreamer_gso30 rotates the GT by its per-object angle (none for an object not in its table) and
     takes the prediction as given: the GT scored against itself is exact only when no rotation applies."""
-    m = asym_mesh()
+    m = make_bumped_box()
     m.apply_translation(-m.bounds.mean(axis=0))
     m.apply_scale(1.0 / m.extents.max())  # already in the protocol's GT normalisation (bbox centred, longest 1)
     gt = save(m, tmp_path / "gt.obj")

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
 from scipy.spatial.transform import Rotation
 
 from svrbench.bench.core.meshio import load_mesh
@@ -23,6 +22,7 @@ from svrbench.bench.harness.records import PLACEMENT_KEYS, ReconstructionInfo, R
 from svrbench.reports.meshes import RunMeshes, apply
 from svrbench.reports.pages import _mesh_trace, _record
 from svrbench.reports.run import load_run
+from conftest import make_bumped_box
 
 ALIGNING = [n for n in protocol_names() if load_protocol(n).alignment is not None]
 POINTS = 8000  # surface samples and final alignment points (the protocols' own counts are 10k-20k)
@@ -35,16 +35,6 @@ POINTS = 8000  # surface samples and final alignment points (the protocols' own 
 # independently computed normalisations.
 ORACLE_TOL = 2e-3
 SAME_TOL = 1e-9  # the report's placement vs the stored pred_to_gt on the mesh as loaded, in GT sizes
-
-
-def bumped_box() -> trimesh.Trimesh:
-    """An asymmetric solid (a box with an off-centre bump and a peg), longest side about 1."""
-    a = trimesh.creation.box((1.0, 0.4, 0.3))
-    b = trimesh.creation.icosphere(3, 0.25)
-    b.apply_translation((0.35, 0.25, 0.0))
-    c = trimesh.creation.cylinder(0.08, 0.5)
-    c.apply_translation((-0.35, 0.0, 0.2))
-    return trimesh.util.concatenate([a, b, c])
 
 
 def _fast(p):
@@ -80,7 +70,7 @@ def _rot_about(axis: str, deg: float) -> np.ndarray:
 @pytest.fixture(scope="module")
 def gt_file(tmp_path_factory) -> Path:
     p = tmp_path_factory.mktemp("gt") / "gt.ply"
-    bumped_box().export(p)
+    make_bumped_box().export(p)
     return p
 
 
@@ -99,7 +89,7 @@ def test_report_places_the_oracle_on_the_gt_by_the_stored_transform(name, gt_fil
     run = tmp_path / "run"
     work = run_path(run, "work", "oracle-sim", item)
     work.mkdir(parents=True)
-    m = bumped_box()
+    m = make_bumped_box()
     m.vertices = s * np.asarray(m.vertices) @ r.T + t
     m.export(work / "pred.ply")
     ReconstructionInfo(method={"id": "oracle-sim", "version": "1", "output_frame": "y-up"},
