@@ -24,7 +24,34 @@ from svrbench.bench.core.view import View
 MAX_IMAGE_PIXELS = 8192 * 8192
 
 
-def _open(path: Path):
+def check_pixels(w: int, h: int, where: object, max_side: int | None = None) -> None:
+    """InputError unless a ``w`` x ``h`` image is within :data:`MAX_IMAGE_PIXELS` (and ``max_side``)."""
+    if w * h > MAX_IMAGE_PIXELS:
+        raise InputError(where, f"image is {w}x{h} = {w * h} pixels, over the {MAX_IMAGE_PIXELS}-pixel limit")
+    if max_side is not None and max(w, h) > max_side:
+        raise InputError(where, f"image is {w}x{h}, over {max_side} px a side")
+
+
+def check_image_bytes(data: bytes, where: object) -> None:
+    """InputError unless ``data`` (an encoded image a mesh names, e.g. a texture) has a header within the
+    pixel bound; only the header is read."""
+    import io
+    import warnings
+
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            size = Image.open(io.BytesIO(data)).size
+    except Image.DecompressionBombError:
+        raise InputError(where, f"image declares too many pixels, over the {MAX_IMAGE_PIXELS}-pixel limit") from None
+    except Exception:  # not an image PIL knows: trimesh decides what to do with it
+        return
+    check_pixels(*size, where)
+
+
+def _open(path: Path, max_side: int | None = None):
     import warnings
 
     from PIL import Image, UnidentifiedImageError
@@ -34,9 +61,7 @@ def _open(path: Path):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             img = Image.open(path)  # reads the header only
-            w, h = img.size
-            if w * h > MAX_IMAGE_PIXELS:
-                raise InputError(path, f"image is {w}x{h} = {w * h} pixels, over the {MAX_IMAGE_PIXELS}-pixel limit")
+            check_pixels(*img.size, path, max_side)  # from the header, before decoding
             img.load()
     except Image.DecompressionBombError as e:
         raise InputError(path, f"image declares too many pixels, over the {MAX_IMAGE_PIXELS}-pixel limit "
@@ -48,10 +73,11 @@ def _open(path: Path):
     return img
 
 
-def read_image(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
+def read_image(path: str | Path, max_side: int | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """sRGB float32 (H,W,3) in [0,1] and alpha (H,W) float32 or None when the file has none.
-    16-bit greyscale is scaled by 65535; a transparency chunk counts as alpha."""
-    img = _open(Path(path))
+    16-bit greyscale is scaled by 65535; a transparency chunk counts as alpha. ``max_side``: a tighter
+    bound on either side (px), checked from the header as the pixel bound is."""
+    img = _open(Path(path), max_side)
     if img.mode in ("I;16", "I;16B", "I"):
         a = np.asarray(img, dtype=np.float32) / 65535.0
         return np.repeat(a[..., None], 3, -1), None

@@ -1,5 +1,9 @@
-"""Input-file checks done before any reader opens a file: it exists, is a regular file (never a FIFO,
-device or socket, which could block a reader forever), and is within a size bound (bytes).
+"""The one guard of every file svrbench reads, named on the command line or inside another file (MTL
+textures, glTF buffers and images, ONNX models, training records, sidecars, manifests, records): it
+exists, is a regular file (never a FIFO, device or socket, which could block a reader forever), and is
+within a size bound (bytes). :func:`open_input` opens without blocking and checks the opened file
+itself (a FIFO swapped in after the check is still refused); :func:`read_input` reads within the bound;
+:func:`inflate_gzip` inflates with a cap on the inflated size.
 
 Every problem is an :class:`InputError` naming the file: "file not found", "broken symbolic link",
 "symbolic link loop", "is a directory", "is a FIFO (named pipe), not a regular file", "permission
@@ -19,6 +23,10 @@ from svrbench.bench.core.errors import InputError
 MAX_IMAGE_BYTES = 256 << 20
 MAX_MESH_BYTES = 2 << 30
 MAX_JSON_BYTES = 16 << 20
+#: ONNX models (method and segmenter) and other binary assets named by a file
+MAX_MODEL_BYTES = 2 << 30
+#: a gzip input inflates to at most this many bytes
+MAX_INFLATED_BYTES = 256 << 20
 
 _KINDS = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
           (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
@@ -50,3 +58,65 @@ def check_input_file(path: str | Path, max_bytes: int | None = None, what: str =
     if not os.access(p, os.R_OK):
         raise InputError(p, "permission denied")
     return p
+
+
+def _kind(mode: int) -> str:
+    return next((name for test, name in _KINDS if test(mode)), "not a regular file")
+
+
+def open_input(path: str | Path, max_bytes: int | None = None, what: str = "file"):
+    """``path`` opened for binary reading after :func:`check_input_file`; the open itself never blocks
+    (``O_NONBLOCK``) and the opened file is checked again (regular, within ``max_bytes``)."""
+    p = check_input_file(path, max_bytes, what)
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as e:
+        raise InputError(p, f"cannot be opened ({e.strerror or type(e).__name__})") from None
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode) or (max_bytes is not None and st.st_size > max_bytes):
+        os.close(fd)
+        problem = (f"is {_kind(st.st_mode)}, not a regular file; only regular files are read"
+                   if not stat.S_ISREG(st.st_mode) else f"is {st.st_size} bytes, over the {max_bytes}-byte limit")
+        raise InputError(p, problem)
+    os.set_blocking(fd, True)
+    return os.fdopen(fd, "rb")
+
+
+def read_input(path: str | Path, max_bytes: int, what: str = "file") -> bytes:
+    """The bytes of ``path`` through :func:`open_input`; a file that grew past ``max_bytes`` is refused."""
+    with open_input(path, max_bytes, what) as fh:
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise InputError(path, f"is over the {max_bytes}-byte limit for a {what}")
+    return data
+
+
+def inflate_gzip(path: str | Path, max_bytes: int = MAX_JSON_BYTES, max_inflated: int = MAX_INFLATED_BYTES,
+                 what: str = "gzip file") -> bytes:
+    """The inflated content of a gzip file, refused once it passes ``max_inflated`` bytes (a small file
+    can inflate to gigabytes) or when it is corrupt."""
+    import zlib
+
+    raw = read_input(path, max_bytes, what)
+    d = zlib.decompressobj(16 + zlib.MAX_WBITS)
+    out, size, chunk = [], 0, 1 << 20
+    try:
+        data = raw
+        while data:
+            part = d.decompress(data, chunk)
+            out.append(part)
+            size += len(part)
+            if size > max_inflated:
+                raise InputError(path, f"inflates to over {max_inflated} bytes, the limit for a {what}")
+            data = d.unconsumed_tail
+            if not data and d.eof and d.unused_data:  # a multi-member gzip: go on with the next member
+                data, d = d.unused_data, zlib.decompressobj(16 + zlib.MAX_WBITS)
+        tail = d.flush(max(1, max_inflated - size + 1))
+        if size + len(tail) > max_inflated:
+            raise InputError(path, f"inflates to over {max_inflated} bytes, the limit for a {what}")
+        out.append(tail)
+        if not d.eof:
+            raise InputError(path, f"truncated {what} (the compressed stream ends early)")
+    except zlib.error as e:
+        raise InputError(path, f"cannot be inflated ({e})") from None
+    return b"".join(out)

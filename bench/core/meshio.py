@@ -11,16 +11,50 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import os
+
 import numpy as np
 
 from svrbench.bench.core.errors import InputError
 from svrbench.bench.core.frames import to_canonical
-from svrbench.bench.core.inputs import MAX_MESH_BYTES, check_input_file
+from svrbench.bench.core.inputs import MAX_IMAGE_BYTES, MAX_MESH_BYTES, check_input_file, open_input, read_input
 
 #: Largest accepted coordinate magnitude: beyond it areas and squared distances lose all precision.
 MAX_COORDINATE = 1e12
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".off", ".stl")
+_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tga", ".tif", ".tiff", ".webp", ".gif")
+
+
+def _guarded_resolver(path: Path):
+    """trimesh's resolver of the files a mesh names (MTL files and textures, glTF buffers and images)
+    that reads each through the input guard (regular files only, size bound; an image's pixel bound
+    from its header before decoding) and records what it refused in ``refused`` (trimesh swallows a
+    resolver's errors and drops the asset; :func:`read_scene` raises the first refusal instead)."""
+    import trimesh
+
+    class Guarded(trimesh.resolvers.FilePathResolver):
+        refused: list = []
+
+        def get(self, name: str):
+            target = self.absolute(name)  # ValueError when it escapes the mesh's folder (trimesh's rule)
+            if not os.path.lexists(target):
+                return super().get(name)  # trimesh's fall-backs (a stripped or base name), each guarded below
+            try:
+                image = target.suffix.lower() in _IMAGE_SUFFIXES
+                data = read_input(target, MAX_IMAGE_BYTES if image else MAX_MESH_BYTES,
+                                  "texture image" if image else "file named by a mesh")
+                if image:
+                    from svrbench.bench.core.imageio import check_image_bytes
+
+                    check_image_bytes(data, target)
+            except InputError as e:
+                Guarded.refused.append(e)
+                raise
+            return data
+
+    Guarded.refused = []
+    return Guarded(str(path))
 
 
 @dataclass(frozen=True)
@@ -76,6 +110,39 @@ class MeshPart:
     geometry: object
 
 
+def _max_pixels() -> int:
+    from svrbench.bench.core.imageio import MAX_IMAGE_PIXELS
+
+    return MAX_IMAGE_PIXELS
+
+
+class _embedded_image_bound:
+    """While loading: PIL's header-time check at the project's pixel bound, its warnings recorded (an
+    image a mesh embeds is opened by trimesh, lazily: a recorded warning means it was never decoded)."""
+
+    def __enter__(self):
+        import warnings
+
+        from PIL import Image
+
+        self._old = Image.MAX_IMAGE_PIXELS
+        Image.MAX_IMAGE_PIXELS = _max_pixels()
+        self._w = warnings.catch_warnings(record=True)
+        self._log = self._w.__enter__()
+        warnings.simplefilter("always", Image.DecompressionBombWarning)
+        self.big: list[str] = []
+        return self.big
+
+    def __exit__(self, *exc):
+        from PIL import Image
+
+        self.big.extend(str(w.message).split(" could")[0] for w in self._log
+                        if issubclass(w.category, Image.DecompressionBombWarning))
+        self._w.__exit__(*exc)
+        Image.MAX_IMAGE_PIXELS = self._old
+        return False
+
+
 def read_scene(path: str | Path, frame: str = "y-up", materials: bool = True) -> list[MeshPart]:
     """The triangle geometries of ``path`` (OBJ/PLY/GLB/glTF/OFF/STL) in the canonical frame, one per
     scene-graph instance (node transforms applied). ``materials=False`` skips materials (faster).
@@ -89,10 +156,21 @@ def read_scene(path: str | Path, frame: str = "y-up", materials: bool = True) ->
         raise InputError(path, f"unsupported mesh format {path.suffix!r}; use one of {', '.join(MESH_SUFFIXES)}")
     if path.stat().st_size == 0:
         raise InputError(path, "file is empty")
+    resolver = _guarded_resolver(path)
     try:
-        scene = trimesh.load(str(path), force="scene", process=False, skip_materials=not materials)
+        with open_input(path, MAX_MESH_BYTES, "mesh file") as fh, _embedded_image_bound() as big:
+            scene = trimesh.load(fh, file_type=path.suffix.lower()[1:], resolver=resolver, force="scene",
+                                 process=False, skip_materials=not materials)
+    except InputError:
+        raise
     except Exception as e:  # trimesh raises many types for corrupt files
+        if resolver.refused:
+            raise resolver.refused[0] from None
         raise InputError(path, f"cannot be read as a mesh ({type(e).__name__}: {e})") from None
+    if resolver.refused:
+        raise resolver.refused[0]
+    if big:
+        raise InputError(path, f"has an embedded image over the {_max_pixels()}-pixel limit ({big[0]})")
     parts = []
     for node in scene.graph.nodes_geometry:
         transform, geom_name = scene.graph[node]

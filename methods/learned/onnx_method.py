@@ -49,24 +49,33 @@ SHIPPED_ID = "occnet-procedural-ours"
 SHIPPED_SPEC = Path(__file__).resolve().parent / "weights" / f"{SHIPPED_ID}.toml"
 
 
+#: largest grid side after upsampling (cells): 512^3 float32 is 0.5 GB
+MAX_GRID_SIDE = 512
+
+
 def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    from svrbench.bench.core.inputs import MAX_MODEL_BYTES, read_input
+
+    return hashlib.sha256(read_input(path, MAX_MODEL_BYTES, "model file")).hexdigest()
 
 
 def _session(spec: OnnxSpec):
     import onnxruntime as ort
 
     path = spec.model
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         raise WeightsUnavailable(path, f"ONNX model file {path} not found (named by {spec.where})")
-    if spec.sha256 is not None and _sha256(path) != spec.sha256.lower():
+    from svrbench.bench.core.inputs import MAX_MODEL_BYTES, read_input
+
+    model = read_input(path, MAX_MODEL_BYTES, "ONNX model")  # a FIFO or device is refused, not read
+    if spec.sha256 is not None and hashlib.sha256(model).hexdigest() != spec.sha256.lower():
         raise InputError(path, f"sha256 differs from the one in {spec.where}; the file changed")
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = budget() or 0  # 0: onnxruntime's default (every core)
     opts.inter_op_num_threads = 1
     opts.log_severity_level = 4
     try:
-        sess = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+        sess = ort.InferenceSession(model, sess_options=opts, providers=["CPUExecutionProvider"])
     except Exception as e:  # onnxruntime raises its own exception types for a bad file
         msg = str(e).splitlines()[0][:200] if str(e) else type(e).__name__
         raise InputError(path, f"onnxruntime cannot load this ONNX model ({type(e).__name__}: {msg})") from None
@@ -147,12 +156,13 @@ class OnnxMethod:
         self.model_sha256 = _sha256(self.spec.model)
         self.record, self.record_sha256 = None, None
         if self.spec.record is not None:
-            if not self.spec.record.exists():
-                raise InputError(self.spec.record, f"training record named by {self.spec.where} not found")
-            self.record_sha256 = _sha256(self.spec.record)
+            from svrbench.bench.core.inputs import MAX_JSON_BYTES, read_input
+
+            raw = read_input(self.spec.record, MAX_JSON_BYTES, f"training record named by {self.spec.where}")
+            self.record_sha256 = hashlib.sha256(raw).hexdigest()
             try:
-                self.record = json.loads(self.spec.record.read_text())
-            except ValueError as e:
+                self.record = json.loads(raw)
+            except (ValueError, RecursionError) as e:
                 raise InputError(self.spec.record, f"not valid JSON ({e})") from None
 
     def info(self):
@@ -194,6 +204,9 @@ class OnnxMethod:
         else:
             field = out if s.kind != "sdf" else -out
             level = s.threshold if s.kind != "sdf" else -s.threshold
+            if max(field.shape) * s.upsample > MAX_GRID_SIDE:
+                raise InputError(s.where, f"output grid {field.shape} x upsample {s.upsample} is over "
+                                          f"{MAX_GRID_SIDE} cells a side")
             field, origin, step = _upsample(field, s.upsample, s.bounds)
             scale = 8.0 / max(float(np.abs(field - level).max()), 1e-6)
             occ = 1.0 / (1.0 + np.exp(-np.clip((field - level) * scale, -50, 50)))  # 0.5 exactly at the level

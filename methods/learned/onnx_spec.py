@@ -79,7 +79,7 @@ def _num(d, key, where, lo=-math.inf, hi=math.inf, integer=False, default=None):
     v = d.get(key, default)
     if v is None:
         raise InputError(where, f"missing key {key!r}")
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and int(v) != v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not (math.isfinite(v) and int(v) == v)):
         raise InputError(where, f"key {key!r} must be {'an integer' if integer else 'a number'}, got {v!r}")
     if not (lo <= v <= hi) or not math.isfinite(v):
         raise InputError(where, f"key {key!r} must be in [{lo}, {hi}], got {v!r}")

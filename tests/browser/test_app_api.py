@@ -91,14 +91,20 @@ def test_engine_job_with_metrics(engine):
     r = job.result
     assert r["metrics"]["chamfer_l1"] < 5e-3 and r["metrics"]["fscore@0.01"] > 99  # the oracle is the GT (sampling noise only)
     assert [t["name"] for t in r["traces"]] == ["ground truth", "oracle"] and job.progress == 1.0
-    bad = _wait(engine, engine.start({"kind": "item", "id": "brick", "segmenter": "alpha", "method": "nope"}))
-    assert bad.state == "failed" and "nope" in bad.error
+    with pytest.raises(InputError, match="'nope' is not offered"):  # refused before any job starts
+        engine.start({"kind": "item", "id": "brick", "segmenter": "alpha", "method": "nope"})
+    assert not engine._busy and not list((engine.work / "jobs").iterdir())  # the job's folder is removed
 
 
-def _req(port, method, path, body=None, headers=None):
+TOKEN = "test-token-0123456789"
+
+
+def _req(port, method, path, body=None, headers=None, token=TOKEN):
     c = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
     if method == "POST" and not path.startswith("/api/upload"):
         headers = {"Content-Type": "application/json", **(headers or {})}
+    if token is not None:
+        headers = {"X-Svrbench-Token": token, **(headers or {})}
     c.request(method, path, body=body, headers=headers or {})
     r = c.getresponse()
     return r.status, r.read(), dict(r.getheaders())
@@ -116,7 +122,7 @@ def test_server_limits_and_upload_run(engine):
     import threading
 
     engine.max_upload = 20_000
-    srv = make_server(engine, port=0)
+    srv = make_server(engine, port=0, token=TOKEN)
     port = srv.server_address[1]
     assert srv.server_address[0] == "127.0.0.1"
     threading.Thread(target=srv.serve_forever, daemon=True).start()
@@ -152,6 +158,8 @@ def test_server_limits_and_upload_run(engine):
             time.sleep(0.1)
         assert job["state"] == "done", job["error"]
         assert job["result"]["metrics"] is None and len(job["result"]["traces"]) == 1  # an upload has no GT
+        assert not list((engine.work / "uploads").iterdir())  # the upload is removed when its job ends
+        assert b"unknown upload id" in _req(port, "POST", "/api/segment", json.dumps(seg))[1]
         assert _req(port, "GET", "/runs/x/../../etc/passwd")[0] in (400, 404)
     finally:
         srv.shutdown()
@@ -177,7 +185,7 @@ def test_run_directories_browsed_and_confined(tmp_path):
         e.run_rows("..")
     import threading
 
-    srv = make_server(e, port=0)
+    srv = make_server(e, port=0, token=TOKEN)
     port = srv.server_address[1]
     threading.Thread(target=srv.serve_forever, daemon=True).start()
     try:

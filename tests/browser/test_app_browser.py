@@ -30,7 +30,7 @@ def test_app_reconstructs_through_the_page(tmp_path):
     threading.Thread(target=srv.serve_forever, daemon=True).start()
     d = driver()
     try:
-        d.get(f"http://127.0.0.1:{port}/")
+        d.get(srv.url)  # the address `svrbench app` prints, with its per-start token
         end = time.time() + 30
         while len(d.find_elements(By.CSS_SELECTOR, "#item option")) < 2 and time.time() < end:
             time.sleep(0.2)

@@ -2,18 +2,26 @@
 segment, reconstruct in a background job with stage progress, score against the GT under a protocol,
 and read run directories. The server (:mod:`svrbench.bench.cli.app.server`) only maps requests onto this.
 
+The app serves only what its command line allows (:class:`Allowed`): the methods of an allow-list
+(built-ins without command or path options, plus those the command line names), the protocol presets
+and protocol files given at start, and the segmenter models given at start. A request never supplies a
+method's options, a protocol path or a model path.
+
 A job: input (a dataset item or an upload) -> segmenter -> View (white outside the mask; the item's own
-camera, else elevation 20, azimuth 0, radius 2, fov 49.1 as ``svrbench reconstruct --image``) -> method ->
-mesh, and with a GT ``evaluate_cell`` under the chosen protocol (geometry; image metrics null with the
-reason). Meshes come back decimated for the viewer, the prediction placed in the GT frame by the
-protocol's alignment. One job runs at a time.
+camera, else elevation 20, azimuth 0, radius 2, fov 49.1 as ``svrbench reconstruct --image``) -> method
+-> mesh, and with a GT ``evaluate_cell`` under the chosen protocol (geometry; image metrics null with
+the reason). The method and the scoring run in a child process killed (with its tree) after the job
+timeout; its upload and work folder are removed when it ends. Meshes come back decimated for the viewer,
+the prediction placed in the GT frame by the protocol's alignment. One job runs at a time.
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
+import shutil
 import threading
 import time
-import traceback
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,9 +32,18 @@ from svrbench.bench.core.errors import InputError, SvrbenchError
 
 MAX_UPLOAD_BYTES = 8 << 20
 MAX_UPLOAD_SIDE = 4096
+#: uploads kept at most (the oldest beyond it removed) and their lifetime when no job uses them (s)
+MAX_UPLOADS, UPLOAD_TTL_S = 32, 3600.0
+#: default job time limit (s): the method and the scoring, killed with their process tree after it
+JOB_TIMEOUT_S = 600.0
+MAX_JOBS_KEPT = 64
 UPLOAD_TYPES = {"image/png": (b"\x89PNG\r\n\x1a\n", ".png"), "image/jpeg": (b"\xff\xd8\xff", ".jpg")}
 STAGES = ("segment", "reconstruct", "load mesh", "metrics", "done")
 VIEWER_FACES = 6000
+#: the methods offered without a command-line flag: built-ins whose options name no command or path
+#: (the request never passes options; each runs with its defaults)
+DEFAULT_METHODS = ("oracle", "ellipsoid", "hull1v", "one2345-oracle", "occnet-procedural-ours", "metta-noprior",
+                   "metta-views-oracle", "metta-views-degraded")
 
 
 @dataclass
@@ -45,6 +62,71 @@ class Job:
                 "elapsed_s": (self.ended or time.time()) - self.started, "error": self.error, "result": self.result}
 
 
+@dataclass(frozen=True)
+class Allowed:
+    """What the app may run: ``methods`` label -> MethodSpec, ``protocols`` name -> preset name or file
+    path, ``segmenter_models`` name -> model file. Built by :func:`allowed_from_args` at start."""
+
+    methods: dict
+    protocols: dict
+    segmenter_models: dict
+
+    def method(self, label: object):
+        if not isinstance(label, str) or label not in self.methods:
+            raise InputError("method", f"{label!r} is not offered by this app; offered: {', '.join(self.methods)} "
+                                       "(more with --method / --method-config at start)")
+        return self.methods[label]
+
+    def protocol(self, name: object) -> str:
+        if not isinstance(name, str) or name not in self.protocols:
+            raise InputError("protocol", f"{name!r} is not offered by this app; give a preset name or a protocol "
+                                         "file at start (--protocol)")
+        return self.protocols[name]
+
+    def segmenter_model(self, name: object) -> Path:
+        p = self.segmenter_models.get(name) if isinstance(name, str) else None
+        if p is None:
+            raise InputError("segmenter onnx path", f"{name!r} is not a segmenter model given at start "
+                                                    "(--segmenter-model); offered: "
+                                                    f"{', '.join(self.segmenter_models) or 'none'}")
+        return p
+
+
+def allowed_from_args(methods=(), method_configs=(), protocols=(), segmenter_models=()) -> Allowed:
+    """The allow-lists from the command line: ``methods`` registered ids (default options),
+    ``method_configs`` TOML files with ``[[methods]]`` tables (as a run config's; offered by label),
+    ``protocols`` preset names or TOML paths, ``segmenter_models`` ONNX files. Every file is read now."""
+    from svrbench.bench.core.inputs import check_input_file
+    from svrbench.bench.core.jsonio import read_toml
+    from svrbench.bench.eval.protocol import load_protocol, protocol_names
+    from svrbench.bench.harness.config import MethodSpec, parse_methods
+    from svrbench.methods.registry import default_registry
+
+    reg = default_registry()
+    out: dict = {}
+    for mid in (*DEFAULT_METHODS, *methods):
+        reg.entry(mid)  # unknown -> InputError with a did-you-mean
+        out[mid] = MethodSpec(mid, mid, {}, JOB_TIMEOUT_S, None)
+    for path in method_configs:
+        for m in parse_methods(read_toml(path).get("methods"), str(path)):
+            if m.label in out:
+                raise InputError(f"{path}: methods", f"label {m.label!r} is offered twice; give each a unique label")
+            if m.external is None:
+                reg.entry(m.id)
+            out[m.label] = m
+    protos = {n: n for n in protocol_names()}
+    for p in protocols:
+        proto = load_protocol(str(p))
+        if proto.name in protos:
+            raise InputError(p, f"protocol name {proto.name!r} is already taken (a preset or another --protocol)")
+        protos[proto.name] = str(Path(p).resolve()) if proto.name != p else p
+    models: dict = {}
+    for p in segmenter_models:
+        path = check_input_file(Path(p).expanduser(), what="segmenter model").resolve()
+        models[str(p)] = models[path.name] = path
+    return Allowed(out, protos, models)
+
+
 def _trace(name: str, vertices, faces, colour: str, opacity: float) -> dict:
     from svrbench.reports.meshes import decimate
 
@@ -55,15 +137,65 @@ def _trace(name: str, vertices, faces, colour: str, opacity: float) -> dict:
             "opacity": opacity, "flatshading": True, "showlegend": True, "hoverinfo": "name"}
 
 
+def _job(task: dict) -> dict:
+    """The job's method and scoring, in the child process: ``task`` holds the View, the item (or None),
+    the MethodSpec, the protocol (preset name or path, or None) and the work folder."""
+    from svrbench.bench.core.meshio import load_mesh
+    from svrbench.methods.base import MethodContext
+    from svrbench.methods.registry import Registry
+
+    view, item, spec = task["view"], task["item"], task["method"]
+    reg = Registry()
+    if spec.external is not None:
+        reg.register_external(spec.id, dict(spec.external))
+    method = reg.get(spec.id, **dict(spec.options))
+    info = method.info()
+    if "gt_mesh" in info.needs and item is None:
+        raise InputError(info.id, "this method needs a GT mesh: choose a dataset item")
+    ctx = MethodContext(seed=0, gt_path=item.gt_path if item is not None and "gt_mesh" in info.needs else None,
+                        gt_frame=item.gt_frame if item is not None else "y-up",
+                        options={"item_id": item.id if item is not None else "upload"})
+    t = time.perf_counter()
+    rec = method.reconstruct(view, Path(task["work"]), ctx)
+    seconds = time.perf_counter() - t
+    pred = load_mesh(rec.mesh_path, rec.frame)
+    result = {"method": spec.label, "version": info.version, "seconds": seconds, "metrics": None,
+              "skipped": {}, "protocol": None, "faces": int(len(pred.faces))}
+    transform = np.eye(4)
+    traces = []
+    if item is not None and task["protocol"]:
+        from svrbench.bench.eval.cell import evaluate_cell
+        from svrbench.bench.eval.protocol import load_protocol
+        from svrbench.reports.run import flatten_metrics
+
+        gt = load_mesh(item.gt_path, item.gt_frame)
+        proto = load_protocol(task["protocol"])
+        res = evaluate_cell(pred, gt, proto)
+        transform = np.asarray(res.placement.pred_to_gt, float)  # the scored placement, not recomputed
+        flat = flatten_metrics(res.metrics)
+        result.update(protocol=proto.name, metrics={k: ("null" if v is None else v) for k, v in flat.items()},
+                      skipped={k: str(v) for k, v in res.skipped.items() if k in res.metrics or k in flat})
+        traces.append(_trace("ground truth", gt.vertices, gt.faces, "#999999", 0.35))
+    from svrbench.reports.meshes import apply
+    from svrbench.reports.site import plot_safe
+
+    traces.append(_trace(spec.label, apply(transform, pred.vertices), pred.faces, "#1f77b4", 0.9))
+    result["traces"] = plot_safe(traces)
+    return result
+
+
 class Engine:
     def __init__(self, work: Path, dataset: str | None = "synthetic", dataset_path: str | None = None,
-                 runs: Path | None = None, max_upload: int = MAX_UPLOAD_BYTES):
+                 runs: Path | None = None, max_upload: int = MAX_UPLOAD_BYTES, allowed: Allowed | None = None,
+                 job_timeout_s: float = JOB_TIMEOUT_S):
         self.work = Path(work)
         (self.work / "uploads").mkdir(parents=True, exist_ok=True)
         (self.work / "jobs").mkdir(parents=True, exist_ok=True)
         self.dataset_name, self.dataset_path = dataset, dataset_path
         self.runs = Path(runs).resolve() if runs else None
         self.max_upload = int(max_upload)
+        self.allowed = allowed if allowed is not None else allowed_from_args()
+        self.job_timeout_s = float(job_timeout_s)
         self._dataset = None
         self._items: dict | None = None
         self.jobs: dict[str, Job] = {}
@@ -89,6 +221,14 @@ class Engine:
         return it, self._dataset.reference_view(it)
 
     # ---- uploads --------------------------------------------------------------------------------
+    def _sweep_uploads(self) -> None:
+        """Remove uploads past their lifetime and the oldest beyond :data:`MAX_UPLOADS`."""
+        files = sorted((p for p in (self.work / "uploads").iterdir() if p.is_file()), key=lambda p: p.stat().st_mtime)
+        now = time.time()
+        for i, p in enumerate(files):
+            if now - p.stat().st_mtime > UPLOAD_TTL_S or i < len(files) - (MAX_UPLOADS - 1):
+                p.unlink(missing_ok=True)
+
     def save_upload(self, body: bytes, content_type: str) -> str:
         """Check and store an uploaded image; returns its id. InputError for size, type or content."""
         from svrbench.bench.core.imageio import read_image
@@ -101,16 +241,15 @@ class Engine:
         magic, suffix = UPLOAD_TYPES[ctype]
         if not body.startswith(magic):
             raise InputError("upload", f"content is not a {ctype} file (signature mismatch)")
+        self._sweep_uploads()
         uid = uuid.uuid4().hex
         path = self.work / "uploads" / f"{uid}{suffix}"
         path.write_bytes(body)
         try:
-            rgb, _ = read_image(path)  # header-checked pixel bound, then decoded
-            if max(rgb.shape[:2]) > MAX_UPLOAD_SIDE:
-                raise InputError("upload", f"image is {rgb.shape[1]}x{rgb.shape[0]}, over {MAX_UPLOAD_SIDE} px a side")
-        except InputError:
+            read_image(path, max_side=MAX_UPLOAD_SIDE)  # the side bound from the header, then decoded
+        except InputError as e:
             path.unlink(missing_ok=True)
-            raise
+            raise InputError("upload", e.problem) from None
         except Exception as e:  # a corrupt body PIL cannot decode
             path.unlink(missing_ok=True)
             raise InputError("upload", f"cannot be decoded as an image ({type(e).__name__})") from None
@@ -123,20 +262,25 @@ class Engine:
             p = self.work / "uploads" / f"{uid}{suffix}"
             if p.is_file():
                 return p
-        raise InputError("upload", "unknown upload id")
+        raise InputError("upload", "unknown upload id (uploads are removed when their job ends: upload again)")
 
     # ---- input view -----------------------------------------------------------------------------
     def input_view(self, source: dict):
         """(View, item or None) for ``{"kind": "item", "id": ...}`` / ``{"kind": "upload", "id": ...}``
-        and ``{"segmenter": name, "options": {...}}``."""
-        from dataclasses import replace
-
+        and ``{"segmenter": name, "options": {...}}`` (the onnx segmenter's ``path`` names a model given
+        at start)."""
         from svrbench.bench.cli.app.segment import make_segmenter
         from svrbench.bench.core.camera import Camera
         from svrbench.bench.core.imageio import read_image
         from svrbench.bench.core.view import View
 
-        seg = make_segmenter(str(source.get("segmenter", "alpha")), **dict(source.get("options") or {}))
+        options = source.get("options") or {}
+        if not isinstance(options, dict):
+            raise InputError("segmenter options", "must be a JSON object")
+        name = str(source.get("segmenter", "alpha"))
+        if name == "onnx":
+            options = {**options, "path": self.allowed.segmenter_model(options.get("path"))}
+        seg = make_segmenter(name, **options)
         if source.get("kind") == "item":
             item, view = self.item_view(str(source.get("id")))
             rgb, alpha = view.rgb, view.mask.astype(np.float32)
@@ -154,94 +298,109 @@ class Engine:
         if cam is None:
             cam = Camera(20.0, 0.0, 2.0, fov_deg=49.1, width=w, height=h)
         out = np.where(mask[..., None], np.asarray(rgb, np.float32), np.float32(1.0)).astype(np.float32)
-        view = View(rgb=out, mask=mask, camera=cam, source="app-upload" if item is None else "dataset")
-        return (replace(view, source=view.source)), item
+        return View(rgb=out, mask=mask, camera=cam, source="app-upload" if item is None else "dataset"), item
 
     # ---- jobs ------------------------------------------------------------------------------------
     def start(self, request: dict) -> Job:
+        """Check the request against the allow-lists (InputError: refused, no job), then start the job."""
+        if request.get("method_options"):
+            raise InputError("method_options", "a request cannot set a method's options; the app's command line "
+                                               "does (--method-config)")
+        spec = self.allowed.method(request.get("method"))
+        protocol = self.allowed.protocol(request["protocol"]) if request.get("protocol") else None
         with self._lock:
             if self._busy:
                 raise InputError("run", "a reconstruction is already running; wait for it to finish")
             self._busy = True
         job = Job(uuid.uuid4().hex[:12])
+        for old in list(self.jobs)[:max(0, len(self.jobs) - MAX_JOBS_KEPT + 1)]:
+            self.jobs.pop(old, None)
         self.jobs[job.id] = job
-        threading.Thread(target=self._run, args=(job, dict(request)), daemon=True).start()
+        threading.Thread(target=self._run, args=(job, dict(request), spec, protocol), daemon=True).start()
         return job
 
     def _stage(self, job: Job, name: str) -> None:
         job.stage, job.progress = name, STAGES.index(name) / (len(STAGES) - 1)
 
-    def _run(self, job: Job, req: dict) -> None:
-        from svrbench.bench.core.meshio import load_mesh
-        from svrbench.methods.base import MethodContext
-        from svrbench.methods.registry import get_method
-
+    def _run(self, job: Job, req: dict, spec, protocol: str | None) -> None:
+        work = self.work / "jobs" / job.id
         job.state = "running"
         try:
             self._stage(job, "segment")
             view, item = self.input_view(req)
-            method = get_method(str(req.get("method", "")), **dict(req.get("method_options") or {}))
-            info = method.info()
-            if "gt_mesh" in info.needs and item is None:
-                raise InputError(info.id, "this method needs a GT mesh: choose a dataset item")
             self._stage(job, "reconstruct")
-            ctx = MethodContext(seed=0, gt_path=item.gt_path if item is not None and "gt_mesh" in info.needs else None,
-                                gt_frame=item.gt_frame if item is not None else "y-up",
-                                options={"item_id": item.id if item is not None else "upload"})
-            t = time.perf_counter()
-            rec = method.reconstruct(view, self.work / "jobs" / job.id, ctx)
-            seconds = time.perf_counter() - t
-            self._stage(job, "load mesh")
-            pred = load_mesh(rec.mesh_path, rec.frame)
-            result = {"method": info.id, "version": info.version, "seconds": seconds, "metrics": None,
-                      "skipped": {}, "protocol": None, "faces": int(len(pred.faces))}
-            transform = np.eye(4)
-            traces = []
-            if item is not None and req.get("protocol"):
-                self._stage(job, "metrics")
-                from svrbench.bench.eval.cell import evaluate_cell
-                from svrbench.bench.eval.protocol import load_protocol
-                from svrbench.reports.run import flatten_metrics
-
-                gt = load_mesh(item.gt_path, item.gt_frame)
-                proto = load_protocol(str(req["protocol"]))
-                res = evaluate_cell(pred, gt, proto)
-                transform = np.asarray(res.placement.pred_to_gt, float)  # the scored placement, not recomputed
-                flat = flatten_metrics(res.metrics)
-                result.update(protocol=proto.name, metrics={k: ("null" if v is None else v) for k, v in flat.items()},
-                              skipped={k: str(v) for k, v in res.skipped.items() if k in res.metrics or k in flat})
-                traces.append(_trace("ground truth", gt.vertices, gt.faces, "#999999", 0.35))
-            from svrbench.reports.meshes import apply
-
-            traces.append(_trace(info.id, apply(transform, pred.vertices), pred.faces, "#1f77b4", 0.9))
-            from svrbench.reports.site import plot_safe
-
-            result["traces"] = plot_safe(traces)
-            job.result = result
+            job.result = self._in_child({"view": view, "item": item, "method": spec, "protocol": protocol,
+                                         "work": str(work)})
             self._stage(job, "done")
             job.state = "done"
         except (SvrbenchError, OSError, ValueError) as e:
             job.state, job.error = "failed", str(e)
-        except Exception as e:  # a method's own bug: reported to the page, logged here
-            traceback.print_exc()
-            job.state, job.error = "failed", f"{type(e).__name__}: {e}"
         finally:
             job.ended = time.time()
+            shutil.rmtree(work, ignore_errors=True)
+            if req.get("kind") == "upload":
+                try:
+                    self._upload_path(str(req.get("id"))).unlink(missing_ok=True)
+                except InputError:
+                    pass
             with self._lock:
                 self._busy = False
 
+    def _in_child(self, task: dict) -> dict:
+        """:func:`_job` in a child process (its own process group, dying with the app); killed with its
+        tree after :attr:`job_timeout_s`. InputError carrying the child's error or the timeout."""
+        from svrbench.bench.core.procs import start_time
+        from svrbench.bench.harness.executors import _child, _kill_tree
+
+        ctx = mp.get_context("forkserver")
+        recv, send = ctx.Pipe(duplex=False)
+        driver = (os.getpid(), start_time(os.getpid()))
+        env = {k: v for k, v in os.environ.items() if k.startswith("SVRBENCH_")}
+        p = ctx.Process(target=_child, args=(_job, task, send, driver, env), daemon=True)
+        p.start()
+        send.close()
+        try:
+            if not recv.poll(self.job_timeout_s):
+                _kill_tree(p.pid)
+                raise InputError("job", f"timed out after {self.job_timeout_s:g} s (killed)")
+            try:
+                status, value, err = recv.recv()
+            except EOFError:
+                p.join(5)
+                raise InputError("job", f"the job's process died (exit code {p.exitcode})") from None
+            if status != "done":
+                first = (err or "failed").splitlines()[0]
+                raise InputError("job", first.removeprefix("InputError: "))
+            return value
+        finally:
+            recv.close()
+            p.join(5)
+            if p.is_alive():
+                _kill_tree(p.pid)
+                p.join()
+
     # ---- run directories ----------------------------------------------------------------------
+    def _confined(self, p: Path) -> Path | None:
+        """``p`` resolved (links followed) when it lies under the runs folder, else None."""
+        try:
+            r = p.resolve()
+        except (OSError, RuntimeError):
+            return None
+        return r if self.runs is not None and (r == self.runs or r.is_relative_to(self.runs)) else None
+
     def run_dirs(self) -> list[str]:
         if self.runs is None or not self.runs.is_dir():
             return []
         if (self.runs / "records").is_dir():
             return ["."]
-        return sorted(p.name for p in self.runs.iterdir() if (p / "records").is_dir())
+        return sorted(p.name for p in self.runs.iterdir()
+                      if (p / "records").is_dir() and self._confined(p) is not None
+                      and self._confined(p / "records") is not None)
 
     def run_dir(self, name: str) -> Path:
         if name not in self.run_dirs():
             raise InputError("run", f"no run {name!r} under {self.runs}")
-        return (self.runs / name).resolve()
+        return self._confined(self.runs / name)
 
     def run_rows(self, name: str) -> dict:
         from svrbench.reports.run import load_run

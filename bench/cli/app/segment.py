@@ -11,7 +11,9 @@ A segmenter is called as ``seg(rgb, alpha) -> mask``: ``rgb`` (H,W,3) float32 sR
   salient-object net): input ``(1, 3, S, S)`` float32 RGB in [0,1] (``mean``/``std`` optional), output
   ``(1, 1, S', S')`` or ``(1, S', S')`` probabilities (``output = "prob"``) or logits (``"logits"``),
   resized back to the image and thresholded at 0.5. ``size`` from the model's static input shape,
-  else the ``size`` option. A missing model file is WeightsUnavailable, a malformed one InputError.
+  else the ``size`` option (1 to :data:`MAX_SIZE`). A missing model file is WeightsUnavailable, a
+  malformed one (or one that is not a regular file, or over the model bound) InputError. In the app the
+  model is one given at start (``--segmenter-model``), never a path from the request.
 """
 
 from __future__ import annotations
@@ -23,6 +25,9 @@ from typing import Callable, Protocol
 import numpy as np
 
 from svrbench.bench.core.errors import InputError, WeightsUnavailable
+
+#: largest input side (px) of the onnx segmenter
+MAX_SIZE = 4096
 
 
 class Segmenter(Protocol):
@@ -76,10 +81,15 @@ class OnnxSegmenter:
             raise WeightsUnavailable(self.path, f"segmenter model {self.path} not found (the onnx segmenter needs a file you supply)")
         if output not in ("prob", "logits"):
             raise InputError("segmenter onnx output", f"must be 'prob' or 'logits', got {output!r}")
+        if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= MAX_SIZE:
+            raise InputError("segmenter onnx size", f"must be an integer from 1 to {MAX_SIZE}, got {size!r}")
         import onnxruntime as ort
 
+        from svrbench.bench.core.inputs import MAX_MODEL_BYTES, read_input
+
+        model = read_input(self.path, MAX_MODEL_BYTES, "segmenter model")
         try:
-            self.session = ort.InferenceSession(str(self.path), providers=["CPUExecutionProvider"])
+            self.session = ort.InferenceSession(model, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own types for malformed files
             raise InputError(self.path, f"not a loadable ONNX model ({type(e).__name__})") from None
         inp = self.session.get_inputs()
@@ -87,7 +97,7 @@ class OnnxSegmenter:
             raise InputError(self.path, "the segmenter must take one (1, 3, S, S) input")
         shape = inp[0].shape
         self.input = inp[0].name
-        self.size = int(shape[2]) if isinstance(shape[2], int) and shape[2] > 0 else int(size)
+        self.size = int(shape[2]) if isinstance(shape[2], int) and 0 < shape[2] <= MAX_SIZE else int(size)
         self.output, self.mean, self.std = output, np.asarray(mean, np.float32), np.asarray(std, np.float32)
 
     def __call__(self, rgb, alpha):
