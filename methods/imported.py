@@ -121,7 +121,9 @@ class ImportedMethod:
         if not isinstance(self.index, dict) or self.index.get("schema") != INDEX_SCHEMA:
             raise InputError(p, f"not an import index of schema {INDEX_SCHEMA}")
         self.path = p
-        self.preset = load_preset(str(self.index["preset"]))
+        pf = self.index.get("preset_file")  # the preset file the import read (a user's own .toml too)
+        self.preset = load_preset(pf if isinstance(pf, str) and pf.endswith(".toml") and Path(pf).is_file()
+                                  else str(self.index["preset"]))
 
     def info(self):
         from svrbench.methods.base import MethodInfo

@@ -135,8 +135,72 @@ def _occupancy_iou(pv, pf, gv, gf, n_points: int, seed: int, box=None, grid: int
     return VolumeIoU(float(iou), method, True, None, float(np.sqrt(iou * (1 - iou) / n_union)))
 
 
+def _orientation(x1, y1, x2, y2) -> tuple[np.ndarray, np.ndarray]:
+    """SDFGen's ``orientation`` (mesh2sdf ``csrc/makelevelset3.cpp``), vectorised: (sign with its
+    simulation-of-simplicity tie-breaks, twice the signed area of (0,0)-(x1,y1)-(x2,y2))."""
+    t = y1 * x2 - x1 * y2
+    sign = np.select([t > 0, t < 0, y2 > y1, y2 < y1, x1 > x2, x1 < x2], [1, -1, 1, -1, 1, -1], 0)
+    return sign, t
+
+
+def x_parity_inside(vertices, faces, lo, dx: float, n: int) -> np.ndarray:
+    """mesh2sdf's inside test (``makelevelset3.cpp:139-182``) at the nodes ``lo + (i, j, k) * dx`` of an
+    ``n``³ grid, (n, n, n) bool indexed [i, j, k] (x, y, z): each triangle's crossings of the +x grid line
+    through node (j, k) (``point_in_triangle_2d`` on the (y, z) projection, with its tie-breaks), counted in
+    the interval (i - 1, i] of ``ceil`` of the crossing (everything below the grid in interval 0, beyond
+    it ignored); a node is inside when the crossings at or below it are odd in number. A duplicated face
+    crosses twice. Vertices are taken as float32, as mesh2sdf stores them."""
+    v = np.asarray(vertices, np.float32).astype(np.float64)
+    f = np.asarray(faces, np.int64)
+    g = (v - np.asarray(lo, np.float64)) / float(dx)  # grid coordinates (fi, fj, fk)
+    t = g[f]  # (F, 3 corners, 3)
+    fj, fk = t[:, :, 1], t[:, :, 2]
+    j0 = np.clip(np.ceil(fj.min(1)), 0, n - 1).astype(np.int64)
+    j1 = np.clip(np.floor(fj.max(1)), 0, n - 1).astype(np.int64)
+    k0 = np.clip(np.ceil(fk.min(1)), 0, n - 1).astype(np.int64)
+    k1 = np.clip(np.floor(fk.max(1)), 0, n - 1).astype(np.int64)
+    nj, nk = np.maximum(j1 - j0 + 1, 0), np.maximum(k1 - k0 + 1, 0)
+    counts = np.zeros((n, n, n), np.int64)
+    per = nj * nk
+    for c0 in range(0, len(f), 1 << 16):  # chunks of faces keep the (face, node) pairs bounded
+        sl = slice(c0, c0 + (1 << 16))
+        m = per[sl]
+        if not m.sum():
+            continue
+        face = np.repeat(np.arange(c0, c0 + len(m)), m)
+        off = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
+        jj = j0[face] + off % nj[face]
+        kk = k0[face] + off // nj[face]
+        x1, x2, x3 = (fj[face, c] - jj for c in range(3))
+        y1, y2, y3 = (fk[face, c] - kk for c in range(3))
+        sa, a = _orientation(x2, y2, x3, y3)
+        sb, b = _orientation(x3, y3, x1, y1)
+        sc, c = _orientation(x1, y1, x2, y2)
+        hit = (sa != 0) & (sb == sa) & (sc == sa)
+        if not hit.any():
+            continue
+        a, b, c, face, jj, kk = a[hit], b[hit], c[hit], face[hit], jj[hit], kk[hit]
+        s = a + b + c
+        fi = (a * t[face, 0, 0] + b * t[face, 1, 0] + c * t[face, 2, 0]) / s
+        ii = np.ceil(fi).astype(np.int64)
+        ii[ii < 0] = 0
+        keep = ii < n
+        np.add.at(counts, (ii[keep], jj[keep], kk[keep]), 1)
+    return (np.cumsum(counts, axis=0) % 2) == 1
+
+
+def _x_parity_iou(pv, pf, gv, gf, box, grid: int) -> VolumeIoU:
+    lo, hi = (np.asarray(b, np.float64) for b in box)
+    dx = float((hi - lo).max()) / grid
+    ip, ig = x_parity_inside(pv, pf, lo, dx, grid), x_parity_inside(gv, gf, lo, dx, grid)
+    n_union = int(np.count_nonzero(ip | ig))
+    if n_union == 0:
+        return VolumeIoU(None, "grid", False, "no grid node fell inside either mesh")
+    return VolumeIoU(float(np.count_nonzero(ip & ig) / n_union), "grid", False, None)
+
+
 def volume_iou(pred_vertices, pred_faces, gt_vertices, gt_faces, method: str = "auto",
-               n_points: int = 100_000, seed: int = 0, box=None, grid: int = 0) -> VolumeIoU:
+               n_points: int = 100_000, seed: int = 0, box=None, grid: int = 0, inside_test: str = "robust") -> VolumeIoU:
     """Volume IoU of pred and GT meshes.
 
     ``"manifold"``: exact booleans with manifold3d (float64 ``Mesh64``); both meshes must be
@@ -149,14 +213,20 @@ def volume_iou(pred_vertices, pred_faces, gt_vertices, gt_faces, method: str = "
     unit cube padded to 1.1, ``points_iou``), so volume outside it does not count.
     ``"grid"``: the same inside test at the ``grid``³ nodes ``lo + i * (hi - lo) / grid`` of ``box``
     (required), as mesh2sdf's ``compute(size=grid)`` samples [-1, 1]³ (SyncDreamer / EscherNet: 64, sdf < 0):
-    deterministic, ``approximate=False`` (it is that protocol's definition, not an estimate of it).
+    deterministic, ``approximate=False`` (it is that protocol's definition, not an estimate of it);
+    ``inside_test="x_parity"``: mesh2sdf's own test instead (:func:`x_parity_inside`, in the meshes' frame;
+    the same on watertight meshes, not on open or self-overlapping ones).
     ``"auto"``: "manifold" when both are watertight, else ``value=None`` and the open-mesh reason.
     """
     pv, pf = _weld(*_arrays(pred_vertices, pred_faces, "pred"))
     gv, gf = _weld(*_arrays(gt_vertices, gt_faces, "gt"))
-    pv, gv, c, size = _normalise(pv, gv)
     if method == "grid" and (box is None or grid < 1):
         raise InputError("volume_iou", "method grid needs a box and grid >= 1")
+    if inside_test not in ("robust", "x_parity"):
+        raise InputError("volume_iou", f"unknown inside test {inside_test!r}; use robust or x_parity")
+    if method == "grid" and inside_test == "x_parity":
+        return _x_parity_iou(pv, pf, gv, gf, box, grid)
+    pv, gv, c, size = _normalise(pv, gv)
     if method in ("occupancy", "grid"):
         if box is not None:
             box = tuple((np.asarray(b, np.float64) - c) / size for b in box)

@@ -12,7 +12,7 @@ import numpy as np
 from svrbench.bench.core.errors import InputError
 
 CRITERIA = ("fscore", "chamfer", "inliers")
-MODES = ("yaw", "so3", "fixed")  # "none" = no [alignment] table
+MODES = ("yaw", "so3", "fixed", "zeroshape_grid", "matchpropmesh_grid")  # "none" = no [alignment] table; the grids: eval.gridsearch
 SCALE_REFERENCES = ("rms", "none")
 
 

@@ -68,14 +68,17 @@ class CellResult:
 
 
 def evaluate_cell(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, images: ImageInputs | None = None,
-                  textured_gt: bool = False, load_s: float = 0.0, item_id: str | None = None) -> CellResult:
+                  textured_gt: bool = False, load_s: float = 0.0, item_id: str | None = None,
+                  pred_in: str = "protocol") -> CellResult:
     """Score ``pred`` against ``gt`` (both canonical frame, as loaded) under ``protocol``. Image metrics
     need ``images``; without it each is null with the reason. ``item_id`` (default ``images.item.id``)
-    selects the GT's row of a per-item ``gt_rotation`` table."""
+    selects the GT's row of a per-item ``gt_rotation`` table; ``pred_in`` as ``evaluate_meshes`` (the
+    runner: ``"dataset"``); the item's camera (``images.item.camera``) goes with it."""
     plan = plan_protocol(protocol, textured_gt)
     if item_id is None and images is not None:
         item_id = getattr(images.item, "id", None)
-    res = evaluate_meshes(pred, gt, protocol, load_s=load_s, item_id=item_id)
+    res = evaluate_meshes(pred, gt, protocol, load_s=load_s, item_id=item_id, pred_in=pred_in,
+                          camera=getattr(getattr(images, "item", None), "camera", None))
     metrics = {k: v for k, v in res.metrics.items() if k.removeprefix("native:") in plan.geometry}
     skipped = {k: v for k, v in {**plan.left_out, **res.skipped}.items()
                if k.removeprefix("native:") not in GEOMETRY_METRICS or k.removeprefix("native:") in plan.geometry}
@@ -104,7 +107,8 @@ def evaluate_cell(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, images: 
 TRACE_LEFT_OUT = ("volume_iou",)  # inside/outside tests of every snapshot: ~20 s each on a 50k-face open surface
 
 
-def evaluate_trace(trace, frame: str, gt: LoadedMesh, protocol: Protocol, item_id: str | None = None) -> list[dict]:
+def evaluate_trace(trace, frame: str, gt: LoadedMesh, protocol: Protocol, item_id: str | None = None,
+                   pred_in: str = "protocol", camera=None) -> list[dict]:
     """An iterative method's anytime trace, each step's mesh scored on the protocol's point-based geometry
     metrics (all but :data:`TRACE_LEFT_OUT`, which the final mesh's record still has): ``[{mesh_path,
     elapsed_s, label, metrics}]`` (``metrics`` empty when the protocol asks none, and a step whose mesh
@@ -124,7 +128,8 @@ def evaluate_trace(trace, frame: str, gt: LoadedMesh, protocol: Protocol, item_i
         entry = dict(step)
         if wanted:
             try:
-                res = evaluate_meshes(load_mesh(step["mesh_path"], frame), gt, protocol, item_id=item_id)
+                res = evaluate_meshes(load_mesh(step["mesh_path"], frame), gt, protocol, item_id=item_id,
+                                      pred_in=pred_in, camera=camera)
                 entry["metrics"] = {k: v for k, v in res.metrics.items() if k in wanted}
             except (SvrbenchError, ValueError) as e:
                 entry["error"] = str(e)

@@ -65,6 +65,7 @@ class EvalResult:
     placement: Placement = field(repr=False)
     notes: dict = field(default_factory=dict)
     distances: dict = field(default_factory=dict)  # {"aligned"|"native": histogram summary}, see metrics.histogram
+    points: tuple = field(default=(), repr=False)  # the scored (pred points, pred normals, GT points, GT normals, NNResult or None), normalised units
 
     @property
     def pred_to_gt(self) -> np.ndarray:
@@ -86,7 +87,8 @@ def derive_metrics(pred_points: np.ndarray, pred_normals: np.ndarray, gt_points:
     return _derive(pred_points, pred_normals, gt_points, gt_normals, spec, wanted)[0]
 
 
-def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, wanted) -> tuple[dict, dict]:
+def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, wanted,
+            keep: dict | None = None) -> tuple[dict, dict]:
     """(metrics, histogram summary or {}) from one pair of NN arrays."""
     from svrbench import metrics as M
     from svrbench.metrics.histogram import summarize
@@ -110,6 +112,8 @@ def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, 
         out["normal_consistency"] = float(M.normal_consistency(pred_normals, gt_normals, nn))
     if "hausdorff" in wanted:
         out["hausdorff"] = float(M.hausdorff(nn))
+    if keep is not None:  # the NN arrays themselves, for the visible / hidden split (eval.visibility)
+        keep["nn"] = nn
     return out, summarize(nn.d_pred_to_gt, nn.d_gt_to_pred, spec.fscore_op, spec.fscore_on)
 
 
@@ -130,6 +134,57 @@ def evaluate_files(pred_path: str | Path, gt_path: str | Path, protocol: Protoco
     pred = load_mesh(pred_path, pred_frame)
     gt = load_mesh(gt_path, gt_frame)
     return evaluate_meshes(pred, gt, protocol, load_s=time.perf_counter() - t0, item_id=item_id)
+
+
+FRAME_CHECK_RATIO = 2.0  # a per-axis extent ratio beyond this factor either way is implausible
+FRAME_CHECK_OFFSET = 0.25  # a bbox-centre offset beyond this fraction of the GT's longest side is implausible
+
+
+def frame_check(pred_vertices: np.ndarray, gt_vertices: np.ndarray) -> dict:
+    """A sanity check of where the unaligned prediction lies against the GT, both (N,3) in the protocol's
+    normalised frame: ``extent_ratio`` (per canonical axis, prediction bbox side / GT bbox side, each side
+    floored at 1e-3 of the GT's longest), ``centroid_offset`` (bbox centres apart / GT longest side) and
+    ``plausible`` (every ratio within a factor FRAME_CHECK_RATIO and the offset <= FRAME_CHECK_OFFSET). A
+    prediction in another frame (its own unit, a turned view) fails it; a perfect one passes."""
+    p, g = np.asarray(pred_vertices, np.float64), np.asarray(gt_vertices, np.float64)
+    if len(p) == 0 or len(g) == 0:
+        return {"plausible": None, "reason": "empty mesh"}
+    ep, eg = p.max(0) - p.min(0), g.max(0) - g.min(0)
+    top = float(eg.max()) or 1.0
+    floor = 1e-3 * top
+    ratio = np.maximum(ep, floor) / np.maximum(eg, floor)
+    off = float(np.linalg.norm(0.5 * (p.max(0) + p.min(0)) - 0.5 * (g.max(0) + g.min(0)))) / top
+    ok = bool(np.all(ratio <= FRAME_CHECK_RATIO) and np.all(ratio >= 1 / FRAME_CHECK_RATIO) and off <= FRAME_CHECK_OFFSET)
+    return {"extent_ratio": [round(float(x), 4) for x in ratio], "centroid_offset": round(off, 4), "plausible": ok}
+
+
+def _normalization_axes(frame: str, camera) -> np.ndarray | None:
+    """(3,3) rows = the axes centre and extents are taken along (``normalize.frame``): None for the
+    canonical frame; the item camera's OpenCV axes (x right, y down, z forward) for ``reference_camera``."""
+    if frame == "canonical":
+        return None
+    if camera is None:
+        from svrbench.bench.core.errors import InputError
+
+        raise InputError("normalize.frame", "reference_camera needs the item's input camera; none was given")
+    return np.asarray(camera.w2c_opencv()[:3, :3], np.float64)
+
+
+def _split_vertices(mesh: LoadedMesh, to_frame: Similarity, welded):
+    """The ``vertices`` point set as trimesh's default load gives it (``trimesh.load(path)``: an OBJ's
+    vertices split by UV and normal, then ``merge_vertices`` keyed by position, UV and normal), moved by
+    ``to_frame`` (canonical as loaded -> the protocol's frame); ``welded`` (one point per position) when
+    the file has no such split or cannot be read by trimesh."""
+    from svrbench.bench.eval.points import PointSet, split_vertex_positions
+
+    pos = split_vertex_positions(mesh.path, mesh.frame)
+    if pos is None or len(pos) == len(welded):
+        return welded
+    from scipy.spatial import cKDTree
+
+    pts = to_frame.apply_points(pos)
+    _, idx = cKDTree(welded.points).query(pts)  # every split copy sits on a welded vertex: take its normal
+    return PointSet(pts, welded.normals[idx], welded.mode)
 
 
 def _axis_rotation(axis: str, deg: float) -> Similarity:
@@ -153,12 +208,19 @@ def _volume_iou(pv, pf, gv, gf, ms: MetricSpec, seed: int):
         c = 0.5 * (gv.min(0) + gv.max(0))
         box = (c - ms.volume_iou_box / 2, c + ms.volume_iou_box / 2)
     return M.volume_iou(pv, pf, gv, gf, method=ms.volume_iou_method, n_points=ms.volume_iou_points, seed=seed,
-                        box=box, grid=grid)
+                        box=box, grid=grid, inside_test=ms.volume_iou_inside)
 
 
 def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s: float = 0.0,
-                    item_id: str | None = None) -> EvalResult:
-    """``item_id`` picks the GT's row of the protocol's ``gt_rotation`` table (no rotation without it)."""
+                    item_id: str | None = None, pred_in: str = "protocol", camera=None) -> EvalResult:
+    """``item_id`` picks the GT's row of the protocol's ``gt_rotation`` table (no rotation without it).
+    ``pred_in``: where the prediction lies: ``"protocol"`` (the frame the protocol expects,
+    :attr:`Protocol.prediction_frame`; ``svrbench evaluate``) or ``"dataset"`` (the GT's frame as loaded,
+    as ``svrbench run`` hands it over): then the GT's per-item rotation is applied to the prediction too,
+    so it counts once either way. ``camera``: the item's input camera (``normalize.frame =
+    "reference_camera"`` needs it)."""
+    if pred_in not in ("protocol", "dataset"):
+        raise ValueError(f"pred_in must be 'protocol' or 'dataset', got {pred_in!r}")
     from svrbench.bench.eval.gtcache import gt_point_set
     from svrbench.bench.eval.points import point_set
 
@@ -169,14 +231,15 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
 
     # -- normalise (and the GT's per-item rotation) ---------------------------------------------
     nz = protocol.normalize
-    cs_gt = normalization(gt.vertices, nz.center, nz.scale, nz.size, faces=gt.faces)
+    axes = _normalization_axes(nz.frame, camera)
+    cs_gt = normalization(gt.vertices, nz.center, nz.scale, nz.size, faces=gt.faces, axes=axes)
     gv = cs_gt.apply(gt.vertices)
     n_gt = cs_gt.similarity
     if nz.apply == "gt_only":  # the prediction as given (SyncDreamer: it is in the rendering frame)
         pv, n_pred = np.asarray(pred.vertices, np.float64), Similarity.identity()
     else:
         cs_pred = cs_gt if nz.apply == "gt" else normalization(pred.vertices, nz.center, nz.scale, nz.size,
-                                                               faces=pred.faces)
+                                                               faces=pred.faces, axes=axes)
         pv, n_pred = cs_pred.apply(pred.vertices), cs_pred.similarity
     rot = protocol.gt_rotation
     if rot is not None:
@@ -184,8 +247,12 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
         r = _axis_rotation(rot.axis, angle)
         gv, n_gt = r.apply_points(gv), r @ n_gt
         notes["gt_rotation_deg"] = float(angle) + 0.0
+        if pred_in == "dataset":  # the prediction is in the GT's frame: it turns with it
+            pv, n_pred = r.apply_points(pv), r @ n_pred
+            notes["pred_rotation_deg"] = float(angle) + 0.0
         if item_id is None:
             notes["gt_rotation"] = "no item id given: the table's default rotation"
+    notes["frame_check"] = frame_check(pv, gv)
 
     # -- points (only if a distance metric or the alignment needs them) ---------------------------
     t = time.perf_counter()
@@ -198,6 +265,8 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
             cams = load_rig(s.rig, seed=s.seed)
         gs = gt_point_set(gv, gt.faces, s, s.seed, cams)  # the GT's: shared by methods and protocols, eval.gtcache
         ps = point_set(pv, pred.faces, s, s.seed + 1, cams)
+        if s.mode == "vertices" and s.vertices == "split":  # trimesh's default load: (position, UV, normal)-split
+            gs, ps = _split_vertices(gt, n_gt, gs), _split_vertices(pred, n_pred, ps)
         p_pts, p_nrm = ps.points, ps.normals
         if s.mode != "surface":
             notes["points"] = {"mode": s.mode, "pred": len(ps), "gt": len(gs), **({"voxel": s.voxel} if s.voxel else {})}
@@ -212,8 +281,12 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
     alignment = None
     if protocol.alignment is not None:
         from svrbench.bench.eval.align import align
+        from svrbench.bench.eval.gridsearch import GRID_MODES, grid_align
 
-        a = align(ps.points, gs.points, protocol.alignment, ps.normals, gs.normals)
+        if protocol.alignment.mode in GRID_MODES:  # a released code's exhaustive grid (ZeroShape, MatchPropMesh)
+            a = grid_align(ps.points, gs.points, protocol.alignment, axes)
+        else:
+            a = align(ps.points, gs.points, protocol.alignment, ps.normals, gs.normals)
         aligned = a.similarity
         p_pts = aligned.apply_points(ps.points)
         p_nrm = aligned.apply_normals(ps.normals, eps=1e-300)
@@ -226,9 +299,10 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
     t = time.perf_counter()
     ms = protocol.metrics
     distances: dict = {}
+    kept: dict = {}
     if gs is not None:
         out, distances["aligned" if alignment is not None else "native"] = _derive(
-            p_pts, p_nrm, gs.points, gs.normals, ms, wanted)
+            p_pts, p_nrm, gs.points, gs.normals, ms, wanted, kept)
     else:
         out = {m: None for m in GEOMETRY_METRICS}
     native = protocol.also_native and alignment is not None
@@ -252,4 +326,5 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
     timings["metrics_s"] = time.perf_counter() - t
 
     placement = Placement.of(n_pred, n_gt, aligned)
-    return EvalResult(protocol.name, out, alignment, skipped, timings, placement, notes, distances)
+    scored = (p_pts, p_nrm, gs.points, gs.normals, kept.get("nn")) if gs is not None else ()
+    return EvalResult(protocol.name, out, alignment, skipped, timings, placement, notes, distances, scored)

@@ -25,15 +25,23 @@ def surface_mean(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def normalization(vertices: np.ndarray, center: str = "bbox", scale: str = "longest_side",
-                  size: float = 1.0, faces: np.ndarray | None = None) -> CentreScale:
+                  size: float = 1.0, faces: np.ndarray | None = None, axes: np.ndarray | None = None) -> CentreScale:
     """The similarity that centres ``vertices`` (V,3) and scales them so the measure ``scale``
     (bbox longest side, the longer of the bbox's X and Y sides (ZeroShape's ``normalize_pc``), bbox
     diagonal, or the radius of the bounding sphere about the centre) equals ``size``. ``scale="none"``
-    keeps units; ``center="none"`` keeps the origin; ``center="surface_mean"`` needs ``faces``."""
+    keeps units; ``center="none"`` keeps the origin; ``center="surface_mean"`` needs ``faces``.
+    ``axes`` (3,3), rows orthonormal: take the bbox and its X / Y sides along these axes instead of the
+    canonical ones (``normalize.frame = "reference_camera"``: the input camera's x right, y down, z
+    forward, as ZeroShape measures in the view frame, ``utils/eval_3D.py:94-102,119-123``); the result
+    is still a centre and scale in the canonical frame."""
     v = np.asarray(vertices, dtype=np.float64)
-    lo, hi = v.min(0), v.max(0)
+    rot = None if axes is None else np.asarray(axes, np.float64).reshape(3, 3)
+    if rot is not None and not np.allclose(rot @ rot.T, np.eye(3), atol=1e-9):
+        raise InputError("normalize.frame", "the axes are not orthonormal")
+    vr = v if rot is None else v @ rot.T
+    lo, hi = vr.min(0), vr.max(0)
     if center == "bbox":
-        c = 0.5 * (lo + hi)
+        c = 0.5 * (lo + hi) if rot is None else rot.T @ (0.5 * (lo + hi))
     elif center == "centroid":
         c = v.mean(0)
     elif center == "surface_mean":
@@ -50,7 +58,7 @@ def normalization(vertices: np.ndarray, center: str = "bbox", scale: str = "long
         m = float((hi - lo)[:2].max())
     elif scale == "diagonal":
         m = float(np.linalg.norm(hi - lo))
-    elif scale == "unit_sphere":
+    elif scale == "unit_sphere":  # rotation-invariant: the axes do not matter
         m = float(np.linalg.norm(v - c, axis=1).max())
     elif scale == "none":
         return CentreScale(c, 1.0)

@@ -49,26 +49,30 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
 
 
-def depth_points(depth: np.ndarray, camera) -> np.ndarray:
-    """World points (K,3) of the finite pixels of a z-depth map (H,W) rendered at ``camera``
-    (pixel (u, v) centred at (u + 0.5, v + 0.5), depth along the camera's forward axis)."""
+def depth_points(depth: np.ndarray, camera, pixel_offset: float = 0.5) -> np.ndarray:
+    """World points (K,3) of the finite pixels of a z-depth map (H,W) rendered at ``camera`` (depth
+    sampled at pixel centres, along the camera's forward axis), pixel (u, v) back-projected at image
+    coordinate (u + pixel_offset, v + pixel_offset): 0.5 = its centre; 0 = SyncDreamer's integer
+    coordinates (``ldm/base_utils.py:125-133`` mask_depth_to_pts, K's centre at W/2)."""
     v, u = np.nonzero(np.isfinite(depth))
     z = depth[v, u].astype(np.float64)
     f = camera.focal_px
-    cam = np.stack([(u + 0.5 - camera.width / 2) / f * z, (v + 0.5 - camera.height / 2) / f * z, z], 1)
+    o = float(pixel_offset)
+    cam = np.stack([(u + o - camera.width / 2) / f * z, (v + o - camera.height / 2) / f * z, z], 1)
     c2w = camera.c2w_opencv()
     return cam @ c2w[:3, :3].T + c2w[:3, 3]
 
 
-def visible_depth(vertices: np.ndarray, faces: np.ndarray, cameras) -> PointSet:
-    """Back-projected depth pixels of the mesh at every camera, concatenated (see the module docstring)."""
+def visible_depth(vertices: np.ndarray, faces: np.ndarray, cameras, pixel_offset: float = 0.5) -> PointSet:
+    """Back-projected depth pixels of the mesh at every camera, concatenated (see the module docstring;
+    ``pixel_offset`` as :func:`depth_points`)."""
     from svrbench.bench.render.raster import RasterScene
 
     scene = RasterScene.from_arrays(vertices, faces)
     pts, nrm = [], []
     for cam in cameras:
         out = scene.render(cam, outputs=("depth", "normal"))
-        pts.append(depth_points(out.depth, cam))
+        pts.append(depth_points(out.depth, cam, pixel_offset))
         nrm.append(out.normal[np.isfinite(out.depth)].astype(np.float64))
     points = np.concatenate(pts) if pts else np.zeros((0, 3))
     if len(points) == 0:
@@ -106,8 +110,28 @@ def point_set(vertices: np.ndarray, faces: np.ndarray, sampling, seed: int, came
     elif mode == "visible-depth":
         if not cameras:
             raise InputError("sampling.rig", "visible-depth needs a rig of cameras")
-        ps = visible_depth(vertices, faces, cameras)
+        ps = visible_depth(vertices, faces, cameras, getattr(sampling, "pixel_offset", 0.5))
     else:
         raise InputError("sampling.mode", f"unknown mode {mode!r}; use one of {', '.join(MODES)}")
     voxel = float(getattr(sampling, "voxel", 0.0) or 0.0)
     return voxel_downsample(ps, voxel) if voxel > 0 else ps
+
+
+def split_vertex_positions(path: str, frame: str) -> np.ndarray | None:
+    """The vertex positions (V',3), canonical frame, of ``path`` as ``trimesh.load(path)`` gives them with
+    its default processing: an OBJ's corners split by (position, UV, normal) and ``merge_vertices`` keyed
+    by all three (trimesh ``grouping.merge_vertices``: ``merge_tex`` / ``merge_norm`` False), so a UV
+    seam keeps one copy per side (EscherNet ``metrics/eval_3D_GSO.py:93``). None when trimesh cannot
+    read the file as one mesh."""
+    import trimesh
+
+    from svrbench.bench.core.frames import to_canonical
+
+    try:
+        m = trimesh.load(path, force="mesh")
+    except Exception:  # noqa: BLE001 - any trimesh failure: the welded set stands
+        return None
+    v = np.asarray(getattr(m, "vertices", np.zeros((0, 3))), np.float64)
+    if len(v) == 0:
+        return None
+    return to_canonical(v, np.zeros((0, 3), np.int64), frame)[0]

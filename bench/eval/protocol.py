@@ -25,6 +25,7 @@ class Normalize:
     scale: str = "longest_side"
     size: float = 1.0
     apply: str = "gt"  # "gt": GT's similarity on both; "each": each mesh its own (then align); "gt_only": GT only, prediction as given
+    frame: str = "canonical"  # where centre and extents are taken: "canonical" (the dataset frame) or "reference_camera" (the item's input camera's axes, ZeroShape)
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,8 @@ class Sampling:
     mode: str = "surface"  # "surface" (area-weighted), "vertices", "visible-depth" (bench.eval.points)
     rig: str = ""  # visible-depth: the rig whose cameras render the depth maps (bench/render/rigs.toml)
     voxel: float = 0.0  # > 0: voxel-downsample the points at this pitch (open3d's rule)
+    pixel_offset: float = 0.5  # visible-depth: pixel (u, v) back-projected at (u + offset, v + offset); 0 = SyncDreamer's integer pixels
+    vertices: str = "welded"  # vertices mode: "welded" (one point per position) or "split" (trimesh's default load: (position, UV, normal)-split)
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,7 @@ class MetricSpec:
     volume_iou_points: int = 100_000
     volume_iou_box: float = 0.0  # occupancy IoU: 0 = union bbox; > 0 = cube of this side (normalised frame) at the GT bbox centre
     volume_iou_grid: int = 0  # method "grid": inside test at the nodes lo + i * side / grid of a cube of side volume_iou_box at the origin (mesh2sdf)
+    volume_iou_inside: str = "robust"  # grid inside test: "robust" (3-ray parity, winding tie-break) or "x_parity" (mesh2sdf: parity along +x grid lines)
 
 
 @dataclass(frozen=True)
@@ -114,7 +118,7 @@ class Protocol:
         for k in ("gt_rotation", "also_native"):
             if not d[k]:
                 del d[k]
-        for sec, keys in (("sampling", _NEW_SAMPLING), ("metrics", _NEW_METRICS)):
+        for sec, keys in (("sampling", _NEW_SAMPLING), ("metrics", _NEW_METRICS), ("normalize", _NEW_NORMALIZE)):
             for key, default in keys.items():
                 if d[sec].get(key) == default:
                     del d[sec][key]
@@ -123,6 +127,19 @@ class Protocol:
     @property
     def geometry_metrics(self) -> tuple[str, ...]:
         return tuple(m for m in self.metrics.names if m in GEOMETRY_METRICS)
+
+    @property
+    def prediction_frame(self) -> str:
+        """The frame a prediction given as is (``svrbench evaluate``) must be in, in words. ``svrbench run``
+        hands the prediction over in the GT's frame as loaded and the evaluation applies the protocol's
+        ``[gt_rotation]`` to it as well (``evaluate_meshes(pred_in="dataset")``), so the yaw counts once."""
+        rot = " after the protocol's [gt_rotation]" if self.gt_rotation is not None else ""
+        if self.normalize.apply == "gt_only":
+            return f"the GT's frame normalised by the protocol{rot}, in those units (used as given)"
+        if self.normalize.apply == "gt":
+            return f"the GT's frame and units{rot} (the GT's normalisation is applied to both)"
+        turn = "; orientation searched" if self.alignment is not None else ""
+        return f"the GT's orientation{rot}, any scale and position (each mesh normalised){turn}"
 
     def with_overrides(self, samples: int | None = None, metrics: tuple[str, ...] | None = None,
                        thresholds: tuple[float, ...] | None = None, align: bool | None = None) -> "Protocol":
@@ -144,13 +161,16 @@ class Protocol:
 
 
 # ---- validation ------------------------------------------------------------------------------
-_NEW_SAMPLING = {"mode": "surface", "rig": "", "voxel": 0.0}
-_NEW_METRICS = {"volume_iou_grid": 0}
+_NEW_SAMPLING = {"mode": "surface", "rig": "", "voxel": 0.0, "pixel_offset": 0.5, "vertices": "welded"}
+_NEW_METRICS = {"volume_iou_grid": 0, "volume_iou_inside": "robust"}
+_NEW_NORMALIZE = {"frame": "canonical"}
 _TOP = {"name": str, "version": int, "title": str, "paper": str, "code": str, "approximate": bool, "notes": str, "units": str,
         "normalize": dict, "sampling": dict, "alignment": dict, "metrics": dict, "image": dict, "gt_rotation": dict}
 _CHOICES = {
     "normalize.center": CENTERS, "normalize.scale": SCALES, "normalize.apply": ("gt", "each", "gt_only"),
+    "normalize.frame": ("canonical", "reference_camera"),
     "sampling.method": ("uniform", "poisson"), "sampling.mode": ("surface", "vertices", "visible-depth"),
+    "sampling.vertices": ("welded", "split"), "metrics.volume_iou_inside": ("robust", "x_parity"),
     "metrics.chamfer_l1_combine": ("mean", "sum"), "metrics.chamfer_l2_combine": ("mean", "sum"),
     "metrics.fscore_op": ("<=", "<"), "metrics.fscore_on": ("distance", "squared"),
     "metrics.volume_iou_method": ("auto", "manifold", "occupancy", "grid"),
@@ -162,7 +182,7 @@ _ELEMENT = {"metrics.names": str, "metrics.fscore_thresholds": float, "image.rig
             "image.novel_metrics": str}
 _POSITIVE = {"sampling.n", "metrics.volume_iou_points", "image.size", "normalize.size", "metrics.chamfer_l2_scale"}
 _NON_NEGATIVE = {"image.spp", "image.lpips_size", "image.psnr_size", "metrics.volume_iou_box", "sampling.voxel",
-                 "metrics.volume_iou_grid"}
+                 "metrics.volume_iou_grid", "sampling.pixel_offset"}
 
 
 def _typed(value, typ, where: str, element=None):
@@ -224,6 +244,8 @@ def parse_protocol(data: Mapping[str, Any], where: str) -> Protocol:
     sampling = _section(Sampling, data.get("sampling", {}), "sampling", where)
     if sampling.n < 1:
         raise InputError(f"{where}: sampling.n", "must be >= 1")
+    if not sampling.pixel_offset < 1:
+        raise InputError(f"{where}: sampling.pixel_offset", f"must be in [0, 1), got {sampling.pixel_offset!r}")
     if sampling.mode == "visible-depth":
         from svrbench.bench.render.rigs import RIG_NAMES, rig_spec
 

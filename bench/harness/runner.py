@@ -293,9 +293,12 @@ class Runner:
                 load_s = time.perf_counter() - t  # counted in the first protocol's record only
             images = ImageInputs(rec.mesh_path, rec.frame, task.item, lambda: self._reference_view(task),
                                  gt_render_dir(self.out, task.input_hash), self.cfg.seed)
-            res = evaluate_cell(meshes["pred"], meshes["gt"], proto, images, bool(task.item.textured), load_s)
+            # the prediction is in the dataset (GT) frame here: a protocol's [gt_rotation] turns it too
+            res = evaluate_cell(meshes["pred"], meshes["gt"], proto, images, bool(task.item.textured), load_s,
+                                pred_in="dataset")
             if rec.trace:
-                common["trace"] = tuple(evaluate_trace(rec.trace, rec.frame, meshes["gt"], proto, task.item.id))
+                common["trace"] = tuple(evaluate_trace(rec.trace, rec.frame, meshes["gt"], proto, task.item.id,
+                                                       pred_in="dataset", camera=task.item.camera))
             timings = {"reconstruct_s": rec_s, **res.timings}
             timings["total_s"] = sum(v for k, v in timings.items() if k != "total_s")
             return self._write(task, pn, "ok", metrics=res.metrics, alignment=res.alignment, skipped=res.skipped,

@@ -118,9 +118,17 @@ def _nearest_dist(a, b):
 def test_syncdreamer_concentric_spheres(sphere):
     """GT r = 1 normalised to r = 0.5; the prediction is used as given (r = 0.55): every visible point is 0.05
     from the other surface, so CD = (0.05 + 0.05) / 2 = 0.05 (plus a lateral term < 1e-3); IoU ~ (0.5/0.55)^3."""
-    m = evaluate_meshes(sphere(0.55, 5), sphere(1.0, 5), load_protocol("syncdreamer_gso30")).metrics
+    from dataclasses import replace
+
+    p = load_protocol("syncdreamer_gso30")
+    centres = replace(p, sampling=replace(p.sampling, pixel_offset=0.5))  # back-projection at pixel centres
+    m = evaluate_meshes(sphere(0.55, 5), sphere(1.0, 5), centres).metrics
     assert 0.05 <= m["chamfer_l1"] < 0.051
     assert m["volume_iou"] == pytest.approx(0.7513, abs=0.01)
+    # SyncDreamer's integer-pixel back-projection (the preset's default) moves each view's points by up to
+    # 0.5 z / f (0.0027 at z = 1.5) off the surface, on both sides alike: CD moves by less than that
+    p0 = evaluate_meshes(sphere(0.55, 5), sphere(1.0, 5), p).metrics["chamfer_l1"]
+    assert p.sampling.pixel_offset == 0.0 and 0 < abs(p0 - m["chamfer_l1"]) < 0.0027
 
 
 def test_syncdreamer_gt_rotation_table_and_transcription():

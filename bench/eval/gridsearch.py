@@ -1,0 +1,164 @@
+"""Exhaustive rotation grids of released evaluation codes, as alignment modes (``[alignment] mode``).
+
+- ``"zeroshape_grid"``: ZeroShape's brute force (``utils/eval_3D.py:140-170``, ``utils/camera.py:208-230``):
+  R = Rz(roll) Rx(elev) Ry(azim) P over azim, elev in 24 steps and roll in 12 steps of [0, 360) (6,912
+  rotations, elevation a double cover), P its fixed axis permutation; the prediction renormalised after
+  every rotation (``normalize_pc``: centred at its point mean, the larger x / y extent 1, taken in the
+  view frame); the lowest Chamfer (acc + comp) / 2 wins; no ICP, no translation search.
+- ``"matchpropmesh_grid"``: MatchPropMesh's rotation-only search as the 2026-12-20 review reads
+  ``matchpropmesh/align.py`` (the file could not be had here, so the Euler parametrisation is ours):
+  a 24^3 grid (15 deg) scored by Chamfer on every 4th point, then the 2x denser grid inside the 64 best
+  bins (8 rotations each, 512) on all points; the lowest Chamfer wins; rotation about the origin only
+  (both meshes are bbox-centred), no scale, no ICP.
+
+Both work on the normalised point sets the evaluation hands over, and return an
+:class:`~svrbench.bench.eval.align.Alignment` (``criterion = "chamfer"``, ``objective`` = that Chamfer;
+``converged`` None: an exhaustive grid carries no convergence certificate). ``axes`` (3,3): the view
+frame's axes in canonical coordinates (rows; ZeroShape measures extents there), identity when None.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from svrbench.bench.core.errors import InputError
+
+GRID_MODES = ("zeroshape_grid", "matchpropmesh_grid")
+ZEROSHAPE_STEPS = (24, 24, 12)  # azimuth, elevation, roll samples over [0, 360) (eval_3D.py:148)
+ZEROSHAPE_PERMUTE = np.array([[-1.0, 0, 0], [0, 0, -1], [0, -1, 0]])  # utils/camera.py:222-226
+MATCHPROPMESH_STEPS = 24
+MATCHPROPMESH_TOPK = 64
+MATCHPROPMESH_STRIDE = 4
+
+
+def _ry(deg: float) -> np.ndarray:
+    """ZeroShape azim_to_rotation_matrix: rows (cos, 0, sin), (0, 1, 0), (-sin, 0, cos)."""
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def _rx(deg: float) -> np.ndarray:
+    """ZeroShape elev_to_rotation_matrix: rows (1, 0, 0), (0, cos, -sin), (0, sin, cos)."""
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _rz(deg: float) -> np.ndarray:
+    """ZeroShape roll_to_rotation_matrix: rows (cos, sin, 0), (-sin, cos, 0), (0, 0, 1)."""
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
+
+
+def zeroshape_rotations(steps: tuple[int, int, int] = ZEROSHAPE_STEPS) -> np.ndarray:
+    """(A*E*R, 3, 3): ZeroShape's rotation set, in its order (azimuth outer, roll inner)."""
+    a, e, r = (np.arange(n) * 360.0 / n for n in steps)
+    return np.array([_rz(ro) @ _rx(el) @ _ry(az) @ ZEROSHAPE_PERMUTE for az in a for el in e for ro in r])
+
+
+def euler_grid(az: np.ndarray, el: np.ndarray, ro: np.ndarray) -> np.ndarray:
+    """(len(az)*len(el)*len(ro), 3, 3) rotations Rz(roll) Rx(elev) Ry(azim) (the same matrices as ZeroShape's)."""
+    return np.array([_rz(r) @ _rx(e) @ _ry(a) for a in az for e in el for r in ro])
+
+
+def normalize_pc(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """ZeroShape ``normalize_pc`` (``utils/eval_3D.py:94-102``) of (N,3) view-frame points: (centre (3,),
+    scale) with centre = the point mean and scale = 1 / (max(x extent, y extent) + 1e-7)."""
+    c = points.mean(0)
+    z = points - c
+    ext = max(float(np.ptp(z[:, 0])), float(np.ptp(z[:, 1])))
+    return c, 1.0 / (ext + 1e-7)
+
+
+def _chamfer(pred: np.ndarray, gt_tree, pred_tree, gt: np.ndarray) -> float:
+    acc = gt_tree.query(pred)[0].mean()
+    comp = pred_tree.query(gt)[0].mean()
+    return 0.5 * float(acc + comp)
+
+
+def grid_align(pred_points: np.ndarray, gt_points: np.ndarray, settings, axes: np.ndarray | None = None):
+    """Run ``settings.mode`` (one of :data:`GRID_MODES`) on (N,3) / (M,3) normalised points."""
+    from scipy.spatial import cKDTree
+
+    pred = np.asarray(pred_points, np.float64)
+    gt = np.asarray(gt_points, np.float64)
+    if pred.ndim != 2 or gt.ndim != 2 or len(pred) < 3 or len(gt) < 3 or not (np.isfinite(pred).all() and np.isfinite(gt).all()):
+        raise InputError("alignment", "grid search needs >= 3 finite points on each side")
+    A = np.eye(3) if axes is None else np.asarray(axes, np.float64)
+    pv, gv = pred @ A.T, gt @ A.T  # into the view frame
+    if settings.mode == "zeroshape_grid":
+        R, scale, t, cd, n = _zeroshape(pv, gv, cKDTree)
+    elif settings.mode == "matchpropmesh_grid":
+        R, scale, t, cd, n = _matchpropmesh(pv, gv, cKDTree)
+    else:
+        raise InputError("alignment.mode", f"{settings.mode!r} is not a grid mode ({', '.join(GRID_MODES)})")
+    # view-frame x -> scale * R x + t, expressed in canonical coordinates
+    rot = A.T @ R @ A
+    trans = A.T @ t
+    return _alignment(rot, scale, trans, pred, gt, settings, cd, n)
+
+
+def _zeroshape(pv: np.ndarray, gv: np.ndarray, tree):
+    """Every rotation, renormalised, scored by CD; returns (R, scale, t, cd, candidates) in the view frame.
+    GT -> prediction distances are taken against one tree of the unrotated prediction: for
+    y = m (R p - c), |g - y| = m |R^T (g / m + c) - p|."""
+    gt_tree, p_tree = tree(gv), tree(pv)
+    best = (math.inf, None)
+    rots = zeroshape_rotations()
+    for R in rots:
+        c, m = normalize_pc(pv @ R.T)
+        y = m * (pv @ R.T - c)
+        acc = gt_tree.query(y)[0].mean()
+        comp = m * p_tree.query((gv / m + c) @ R)[0].mean()
+        cd = 0.5 * float(acc + comp)
+        if cd < best[0]:
+            best = (cd, (R, m, -m * c))
+    cd, (R, m, t) = best
+    return R, m, t, cd, len(rots)
+
+
+def _matchpropmesh(pv: np.ndarray, gv: np.ndarray, tree):
+    """The coarse 24^3 grid on every 4th point, then the 2x denser grid inside the 64 best bins on all
+    points; rotation only."""
+    n, step = MATCHPROPMESH_STEPS, 360.0 / MATCHPROPMESH_STEPS
+    ang = np.arange(n) * step
+    coarse = euler_grid(ang, ang, ang)
+    ps, gs = pv[::MATCHPROPMESH_STRIDE], gv[::MATCHPROPMESH_STRIDE]
+    gt_s, p_s = tree(gs), tree(ps)
+    scores = np.array([0.5 * float(gt_s.query(ps @ R.T)[0].mean() + p_s.query(gs @ R)[0].mean()) for R in coarse])
+    top = np.argsort(scores, kind="stable")[:MATCHPROPMESH_TOPK]
+    gt_t, p_t = tree(gv), tree(pv)
+    off = np.array([-0.25, 0.25]) * step  # the 2x denser grid inside a bin centred on its node
+    best = (math.inf, None)
+    for k in top:
+        ia, ie, ir = np.unravel_index(k, (n, n, n))
+        for R in euler_grid(ang[ia] + off, ang[ie] + off, ang[ir] + off):
+            cd = 0.5 * float(gt_t.query(pv @ R.T)[0].mean() + p_t.query(gv @ R)[0].mean())
+            if cd < best[0]:
+                best = (cd, R)
+    return best[1], 1.0, np.zeros(3), best[0], len(coarse) + 8 * len(top)
+
+
+def _alignment(rot, scale, trans, pred, gt, settings, cd: float, candidates: int):
+    from scipy.spatial import cKDTree
+
+    from svrbench.bench.eval.align import Alignment
+
+    mat = np.eye(4)
+    mat[:3, :3] = scale * rot
+    mat[:3, 3] = trans
+    moved = pred @ mat[:3, :3].T + trans
+    inl = float(np.mean(cKDTree(gt).query(moved)[0] <= settings.inlier_threshold))
+    proper = rot if np.linalg.det(rot) > 0 else rot @ np.diag([-1.0, 1, 1])
+    yaw = float(np.degrees(np.arctan2(proper[0, 2], proper[2, 2])) % 360.0)
+    ro = rot.copy()
+    ro.setflags(write=False)
+    tr = trans.copy()
+    tr.setflags(write=False)
+    mat.setflags(write=False)
+    return Alignment(scale=float(scale), yaw_deg=yaw, mirror=False, rotation=ro, translation=tr, matrix=mat,
+                     inlier_ratio=inl, candidates=int(candidates), icp_runs=0, mode=settings.mode, icp_scale=False,
+                     criterion="chamfer", objective=float(cd), search_objective=float(cd), dense_objective=None,
+                     basin_gap=None, converged=None, on_bound=False, scale_reference=1.0,
+                     scale_bounds=(float(scale), float(scale)))
