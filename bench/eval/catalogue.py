@@ -15,11 +15,12 @@ from svrbench.metrics.image import PSNR_CAP_DB  # noqa: F401  (rig means cap inf
 
 @dataclass(frozen=True)
 class MetricInfo:
-    """One metric. ``kind``: geometry | image; ``capped``: values may sit at a cap (PSNR of equal images)."""
+    """One metric. ``kind``: geometry | image | visibility | health | normal_map; ``capped``: values may sit at
+    a cap (PSNR of equal images); ``higher_is_better`` None: a descriptive column (a count, a share), no best."""
 
     name: str
     kind: str
-    higher_is_better: bool
+    higher_is_better: bool | None
     label: str
     unit: str = ""
     capped: bool = False
@@ -41,12 +42,35 @@ CATALOGUE: tuple[MetricInfo, ...] = (
     MetricInfo("lpips", "image", False, "LPIPS"),
     MetricInfo("clip", "image", True, "CLIP"),
     MetricInfo("clip_min", "image", True, "CLIP-min"),
+    # visible vs hidden GT surface (eval.visibility): "visible:<metric>" / "hidden:<metric>" keys, plus
+    MetricInfo("visible_share", "visibility", None, "GT visible", "% of GT samples"),
+    # mesh health of the prediction file (metrics.health), per record; flags as 100 (yes) / 0 (no)
+    MetricInfo("watertight", "health", True, "Watertight", "%"),
+    MetricInfo("edge_manifold", "health", True, "Edge-manifold", "%"),
+    MetricInfo("non_manifold_edges", "health", False, "Non-manifold edges", "count"),
+    MetricInfo("components", "health", False, "Components", "count"),
+    MetricInfo("floater_share", "health", False, "Floaters", "% of area"),
+    MetricInfo("self_intersections", "health", False, "Self-intersecting faces", "count"),
+    MetricInfo("degenerate_faces", "health", False, "Degenerate faces", "count"),
+    MetricInfo("triangles", "health", None, "Triangles", "count"),
+    MetricInfo("vertices", "health", None, "Vertices", "count"),
+    MetricInfo("has_uv", "health", None, "UVs", "%"),
+    MetricInfo("has_texture", "health", None, "Texture", "%"),
+    MetricInfo("file_mb", "health", None, "File", "MB"),
+    # normal maps at a rig (eval.normalmaps); "sharp:<metric>" on the GT's sharp-edge pixels
+    MetricInfo("normal_angle", "normal_map", False, "NAE", "degrees"),
+    MetricInfo("normal_acc", "normal_map", True, "N-acc", "% of pixels"),
+    MetricInfo("normal_psnr", "normal_map", True, "N-PSNR", "dB", capped=True),
 )
 METRICS: dict[str, MetricInfo] = {m.name: m for m in CATALOGUE}
 GEOMETRY_METRICS: tuple[str, ...] = tuple(m.name for m in CATALOGUE if m.kind == "geometry")
 IMAGE_METRICS: tuple[str, ...] = tuple(m.name for m in CATALOGUE if m.kind == "image")
 CAPPED_METRICS: tuple[str, ...] = tuple(m.name for m in CATALOGUE if m.capped)
-HIGHER_IS_BETTER: dict[str, bool] = {m.name: m.higher_is_better for m in CATALOGUE}
+HIGHER_IS_BETTER: dict[str, bool | None] = {m.name: m.higher_is_better for m in CATALOGUE}
+HEALTH_METRICS: tuple[str, ...] = tuple(m.name for m in CATALOGUE if m.kind == "health")
+NORMAL_MAP_METRICS: tuple[str, ...] = tuple(m.name for m in CATALOGUE if m.kind == "normal_map")
+#: the geometry metrics a ``[visibility]`` table may split into visible / hidden parts
+VISIBILITY_PART_METRICS: tuple[str, ...] = ("accuracy", "completeness", "chamfer_l1", "fscore")
 
 #: ``--metrics`` shorthands -> the metrics they stand for.
 ALIASES: dict[str, tuple[str, ...]] = {
@@ -74,7 +98,9 @@ def expand_metric_names(names, where: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-VARIANTS = ("native",)  # key prefixes ("native:chamfer_l1"): the unaligned value of an aligning protocol
+VARIANTS = ("native", "visible", "hidden", "sharp")  # key prefixes: "native:chamfer_l1" the unaligned value of an
+# aligning protocol; "visible:" / "hidden:" on the GT surface seen / not seen from the input camera; "sharp:" a
+# normal-map metric on the GT's sharp-edge pixels
 
 
 def split_variant(key: str) -> tuple[str, str]:

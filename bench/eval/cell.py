@@ -100,6 +100,14 @@ def evaluate_cell(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, images: 
         skipped.update(im.skipped)
         notes.update(im.notes)
         timings["render_s"] = im.render_s
+    if protocol.visibility is not None or protocol.health is not None or protocol.normal_maps is not None:
+        from svrbench.bench.eval.extras import evaluate_extras  # visible/hidden, mesh health, normal maps
+
+        ex = evaluate_extras(pred, gt, protocol, res, getattr(getattr(images, "item", None), "camera", None))
+        metrics.update(ex.metrics)
+        skipped.update(ex.skipped)
+        notes.update(ex.notes)
+        timings.update(ex.timings)
     return CellResult(protocol.name, metrics, skipped, res.alignment, timings, notes, res.placement, res.distances)
 
 

@@ -91,6 +91,41 @@ class ImageSpec:
 
 
 @dataclass(frozen=True)
+class VisibilitySpec:
+    """``[visibility]``: the GT samples split into those visible from the item's input camera (a depth test
+    against the GT's own depth map there, ``size`` px on the longer side) and the hidden rest; ``metrics``
+    (of accuracy, completeness, chamfer_l1, fscore) on each part, F at ``metrics.fscore_thresholds``.
+    ``tolerance``: depth slack in normalised units (plus one pixel footprint times the tangent of the
+    incidence angle, :mod:`svrbench.metrics.visibility`)."""
+
+    metrics: tuple[str, ...] = ("accuracy", "completeness", "chamfer_l1", "fscore")
+    tolerance: float = 0.01
+    size: int = 512
+
+
+@dataclass(frozen=True)
+class HealthSpec:
+    """``[health]``: mesh-health values of the prediction file, independent of the GT
+    (:mod:`svrbench.metrics.health`); ``metrics`` from the catalogue's health kind."""
+
+    metrics: tuple[str, ...] = ()  # () = every health metric
+
+
+@dataclass(frozen=True)
+class NormalMapSpec:
+    """``[normal_maps]``: normal maps of GT and placed prediction at ``rig`` (``size`` px; ``reference`` is the
+    item's input camera), mean angular error
+    and accuracy at ``thresholds`` (degrees) on the pixels both cover, normal-map PSNR on the whole image;
+    with ``sharp_deg`` > 0 the same on GT pixels whose normal turns by more than ``sharp_deg`` to a
+    4-neighbour (``sharp:`` keys; :mod:`svrbench.metrics.normal_maps`)."""
+
+    rig: str = "syncdreamer_16"
+    size: int = 256
+    thresholds: tuple[float, ...] = (11.25, 22.5, 30.0)
+    sharp_deg: float = 30.0
+
+
+@dataclass(frozen=True)
 class Protocol:
     name: str
     title: str
@@ -108,6 +143,9 @@ class Protocol:
     version: int = 1  # the preset's own version: part of every record's cache key
     gt_rotation: GtRotation | None = None
     also_native: bool = False  # with alignment: the unaligned ("native:") metrics too, side by side
+    visibility: VisibilitySpec | None = None  # visible vs hidden GT surface (item 1 of issue 24)
+    health: HealthSpec | None = None  # mesh-health values of the prediction
+    normal_maps: NormalMapSpec | None = None  # normal-map metrics at a rig
 
     def fingerprint(self) -> str:
         """sha256 of every setting (version included): records of a changed protocol are recomputed.
@@ -115,7 +153,7 @@ class Protocol:
         from dataclasses import asdict
 
         d = {k: v for k, v in asdict(self).items() if k != "source"}
-        for k in ("gt_rotation", "also_native"):
+        for k in ("gt_rotation", "also_native", "visibility", "health", "normal_maps"):
             if not d[k]:
                 del d[k]
         for sec, keys in (("sampling", _NEW_SAMPLING), ("metrics", _NEW_METRICS), ("normalize", _NEW_NORMALIZE)):
@@ -165,7 +203,8 @@ _NEW_SAMPLING = {"mode": "surface", "rig": "", "voxel": 0.0, "pixel_offset": 0.5
 _NEW_METRICS = {"volume_iou_grid": 0, "volume_iou_inside": "robust"}
 _NEW_NORMALIZE = {"frame": "canonical"}
 _TOP = {"name": str, "version": int, "title": str, "paper": str, "code": str, "approximate": bool, "notes": str, "units": str,
-        "normalize": dict, "sampling": dict, "alignment": dict, "metrics": dict, "image": dict, "gt_rotation": dict}
+        "normalize": dict, "sampling": dict, "alignment": dict, "metrics": dict, "image": dict, "gt_rotation": dict,
+        "visibility": dict, "health": dict, "normal_maps": dict}
 _CHOICES = {
     "normalize.center": CENTERS, "normalize.scale": SCALES, "normalize.apply": ("gt", "each", "gt_only"),
     "normalize.frame": ("canonical", "reference_camera"),
@@ -179,8 +218,9 @@ _CHOICES = {
     "image.resize": ("area", "bicubic"),
 }
 _ELEMENT = {"metrics.names": str, "metrics.fscore_thresholds": float, "image.rigs": str, "image.metrics": str,
-            "image.novel_metrics": str}
-_POSITIVE = {"sampling.n", "metrics.volume_iou_points", "image.size", "normalize.size", "metrics.chamfer_l2_scale"}
+            "image.novel_metrics": str, "visibility.metrics": str, "health.metrics": str,
+            "normal_maps.thresholds": float}
+_POSITIVE = {"visibility.tolerance", "visibility.size", "normal_maps.size", "sampling.n", "metrics.volume_iou_points", "image.size", "normalize.size", "metrics.chamfer_l2_scale"}
 _NON_NEGATIVE = {"image.spp", "image.lpips_size", "image.psnr_size", "metrics.volume_iou_box", "sampling.voxel",
                  "metrics.volume_iou_grid", "sampling.pixel_offset"}
 
@@ -283,14 +323,48 @@ def parse_protocol(data: Mapping[str, Any], where: str) -> Protocol:
         for r in image.rigs:
             if r not in RIG_NAMES:
                 raise InputError(f"{where}: image.rigs", f"unknown rig {r!r}; known: {', '.join(RIG_NAMES)}")
-    if not names and image is None:
+    visibility, health, normal_maps = _extra_sections(data, where)
+    if visibility is not None and not any(n != "volume_iou" for n in names):
+        raise InputError(f"{where}: visibility", "needs a distance metric in metrics.names (its points are those)")
+    if not names and image is None and not (visibility or health or normal_maps):
         raise InputError(f"{where}: metrics.names", "a protocol needs at least one metric")
     return Protocol(
         name=data["name"], title=data.get("title", data["name"]), paper=data["paper"], code=data.get("code", ""),
         approximate=data.get("approximate", False), notes=data.get("notes", ""), units=data.get("units", ""),
         normalize=_section(Normalize, data.get("normalize", {}), "normalize", where),
         sampling=sampling, alignment=alignment, metrics=metrics, image=image, source=where, version=data.get("version", 1),
-        gt_rotation=_gt_rotation(data.get("gt_rotation"), where), also_native=bool(also_native and alignment is not None))
+        gt_rotation=_gt_rotation(data.get("gt_rotation"), where), also_native=bool(also_native and alignment is not None),
+        visibility=visibility, health=health, normal_maps=normal_maps)
+
+
+def _extra_sections(data, where: str):
+    """The ``[visibility]``, ``[health]`` and ``[normal_maps]`` tables (None when absent), validated."""
+    from svrbench.bench.eval.catalogue import HEALTH_METRICS, VISIBILITY_PART_METRICS
+
+    vis = hl = nm = None
+    if "visibility" in data:
+        vis = _section(VisibilitySpec, data["visibility"], "visibility", where)
+        bad = [m for m in vis.metrics if m not in VISIBILITY_PART_METRICS]
+        if bad or not vis.metrics:
+            raise InputError(f"{where}: visibility.metrics", f"use some of {', '.join(VISIBILITY_PART_METRICS)}"
+                             + (f"; got {bad[0]!r}" if bad else ""))
+    if "health" in data:
+        hl = _section(HealthSpec, data["health"], "health", where)
+        bad = [m for m in hl.metrics if m not in HEALTH_METRICS]
+        if bad:
+            raise InputError(f"{where}: health.metrics", f"{bad[0]!r} is not one of {', '.join(HEALTH_METRICS)}")
+        hl = replace(hl, metrics=hl.metrics or HEALTH_METRICS)
+    if "normal_maps" in data:
+        from svrbench.bench.render.rigs import RIG_NAMES
+
+        nm = _section(NormalMapSpec, data["normal_maps"], "normal_maps", where)
+        if nm.rig not in RIG_NAMES:
+            raise InputError(f"{where}: normal_maps.rig", f"unknown rig {nm.rig!r}; known: {', '.join(RIG_NAMES)}")
+        if not nm.thresholds or any(not 0 < t < 180 for t in nm.thresholds):
+            raise InputError(f"{where}: normal_maps.thresholds", "degrees in (0, 180), at least one")
+        if not 0 <= nm.sharp_deg < 180:
+            raise InputError(f"{where}: normal_maps.sharp_deg", f"degrees in [0, 180), got {nm.sharp_deg!r}")
+    return vis, hl, nm
 
 
 def _gt_rotation(table, where: str) -> GtRotation | None:
