@@ -148,3 +148,126 @@ def test_evaluate_with_the_prediction_in_the_rendering_frame_applies_the_yaw_onc
     b = evaluate_meshes(ds, gt, p, item_id="sorter", pred_in="dataset")
     assert b.metrics["chamfer_l1"] <= 1e-6 and b.metrics["volume_iou"] == 1.0
     assert evaluate_meshes(ds, gt, p, item_id="sorter").metrics["chamfer_l1"] > 0.02  # yawed twice
+
+
+# --- the matrix: every method preset x export format x geometry protocol -------------------------------
+def _geometry_protocols():
+    """Every preset protocol with geometry metrics, its image / extra parts dropped (rendering is covered by
+    the image tests): what a user combines with a method's mesh."""
+    from dataclasses import fields, replace
+
+    from svrbench.bench.eval.protocol import Protocol, protocol_names
+
+    out = {}
+    extras = {f.name: None for f in fields(Protocol) if f.name in ("image", "visibility", "health", "normal_maps")}
+    for n in protocol_names():
+        p = load_protocol(n)
+        if p.geometry_metrics:
+            out[n] = replace(p, **extras)
+    return out
+
+
+def _f05(p) -> float:
+    """0.05 of the unit box in the protocol's normalised units (im3d: [-1, 1], Mesh R-CNN: longest edge 10)."""
+    from svrbench.bench.eval.normalize import normalization
+
+    box = np.array([[-0.5, -0.5, -0.5], [0.5, 0.5, 0.5], [0.5, -0.2, 0.1]])  # longest side 1, widest in x / y too
+    return float(0.05 * normalization(box, "bbox", p.normalize.scale, p.normalize.size).scale)
+
+
+def _matrix_protocol(p):
+    """Aligning protocols with the alignment off and F@0.05 added (issue 23: the native score of a perfect
+    output); sample counts capped at 2000 (20k IoU points) so the matrix stays inside the test budget."""
+    from dataclasses import replace
+
+    if p.alignment is not None or p.sampling.mode == "surface":
+        th = tuple(sorted(set(p.metrics.fscore_thresholds) | {_f05(p)}))
+        names = tuple(dict.fromkeys((*p.metrics.names, "fscore")))
+        p = replace(p, alignment=None, also_native=False, metrics=replace(
+            p.metrics, names=names, fscore_thresholds=th, volume_iou_points=min(p.metrics.volume_iou_points, 20000)),
+            sampling=replace(p.sampling, n=min(p.sampling.n, 2000)))
+    return p
+
+
+def test_every_preset_format_and_protocol_scores_a_perfect_output_perfect(tmp_path):
+    """For each (method preset, export format): the GT written in the preset's declared frame (turned by the
+    item's input azimuth when view-aligned, in its box) and layout, brought in by `svrbench import`, scored by
+    the runner under every geometry protocol. Deterministic point sets (vertices, visible-depth) with no
+    alignment: CD <= 1e-6 and IoU = 1; surface-sampled ones, alignment off: F@0.05 >= 99 (and IoU >= 0.99
+    where asked). Point outputs (3DGS, point clouds) are scored as point sets: surface-sampled protocols only.
+    Every native record's frame check passes."""
+    import trimesh
+
+    from svrbench.bench.harness.config import load_config
+    from svrbench.bench.harness.executors import InlineExecutor
+    from svrbench.bench.harness.runner import Runner
+    from svrbench.datasets.gso import GSODataset
+    from svrbench.methods.imported import import_outputs
+    from svrbench.methods.preset_spec import POINT_TYPES, load_presets
+    from tests.methods.test_presets import _layout_path, to_method_frame
+
+    m = make_asym_mesh()
+    lo, hi = m.bounds
+    m.apply_translation(-(lo + hi) / 2)
+    m.apply_scale(1.0 / (hi - lo).max())  # the dataset frame is the normalised one: every protocol applies
+    root = tmp_path / "gso"
+    (root / "obj").mkdir(parents=True)
+    zup = trimesh.Trimesh(m.vertices @ np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]), m.faces, process=False)
+    zup.export(root / "obj" / "model.obj")  # canonical (x, y, z) -> GSO z-up file (x, -z, y)
+    az = GSODataset(root).items()[0].camera.azimuth
+    assert 10 < az % 90 < 80  # a view turn that no axis swap can fake
+    methods, kinds = [], {}
+    for preset in load_presets():
+        for fmt in sorted(preset.frames):
+            fr = preset.frame(fmt)
+            label = f"{preset.id}-{fmt}"
+            item = tmp_path / "out" / label / "obj"
+            target = item / _layout_path(preset, fmt)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            points = preset.output_type in POINT_TYPES and fmt in ("ply", "npz")
+            kinds[label] = "points" if points else "mesh"
+            if points:
+                pts, _ = trimesh.sample.sample_surface(m, 20000, seed=2)
+                p = to_method_frame(np.asarray(pts), fr, az)
+                head = f"ply\nformat ascii 1.0\nelement vertex {len(p)}\nproperty float x\nproperty float y\nproperty float z\n"
+                if preset.output_type == "gaussians-ply":
+                    head += "property float opacity\n"
+                    p = np.concatenate([p, np.full((len(p), 1), 3.0)], 1)
+                target.write_text(head + "end_header\n" + "\n".join(" ".join("%.7f" % x for x in r) for r in p) + "\n")
+            else:
+                f = np.asarray(m.faces)
+                if fr.mirror != fr.flip_faces:
+                    f = f[:, ::-1]
+                trimesh.Trimesh(to_method_frame(m.vertices, fr, az), f, process=False).export(target)
+            import_outputs(str(preset.path), tmp_path / "out" / label, tmp_path / "imp" / label, fmt=fmt)
+            index = tmp_path / "imp" / label / "imports" / preset.id / "index.json"
+            methods.append(f'[[methods]]\nid = "imported"\nlabel = "{label}"\noptions = {{ index = "{index}" }}\n')
+    protos = _geometry_protocols()
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(f'[run]\nout = "{tmp_path / "run"}"\nseed = 0\nworkers = 1\n[dataset]\nname = "gso"\npath = "{root}"\n'
+                   + "".join(methods) + "[protocols]\nnames = [" + ", ".join(json.dumps(n) for n in protos) + "]\n")
+    runner = Runner(load_config(cfg), executor=InlineExecutor(), progress=False)
+    runner.protocols = {n: _matrix_protocol(p) for n, p in protos.items()}
+    runner.protocol_hash = {n: p.fingerprint() for n, p in runner.protocols.items()}
+    runner.run()
+    bad, checked = [], 0
+    for label, kind in kinds.items():
+        for n, p in runner.protocols.items():
+            if kind == "points" and p.sampling.mode != "surface":
+                continue  # a point set has no surface to render or to take vertices of
+            r = json.loads((tmp_path / "run" / "records" / label / n / "obj" / "record.json").read_text())
+            if r["status"] != "ok":
+                bad.append((label, n, r["status"], r.get("error")))
+                continue
+            got, checked = r["metrics"], checked + 1
+            if p.sampling.mode in ("vertices", "visible-depth") and p.alignment is None:
+                ok = got.get("chamfer_l1", 0.0) <= 1e-6 and got.get("volume_iou", 1.0) == 1.0
+            else:
+                ok = got["fscore"][repr(_f05(p))] >= 99.0
+                if got.get("volume_iou") is not None and kind == "mesh":
+                    ok = ok and got["volume_iou"] >= 0.99
+            if not ok or not r["notes"]["frame_check"]["plausible"]:
+                bad.append((label, n, {k: got.get(k) for k in ("chamfer_l1", "fscore", "volume_iou")},
+                            r["notes"]["frame_check"]))
+    assert not bad, "\n".join(map(str, bad))
+    assert len(kinds) >= 28 and checked >= 25 * len(protos), (len(kinds), checked)
