@@ -126,6 +126,22 @@ def _paper_tables(run: Run, notes: list[str]) -> list[dict]:
     return out
 
 
+def _paired(run: Run, t, view: dict, csv_rows: list) -> list[dict]:
+    """Paired comparisons of one protocol table (reports.paired): marks the cells significantly worse than
+    the column's best in ``view`` (a ``*`` and ``worse``), appends the long CSV rows, returns display blocks."""
+    from svrbench.reports.paired import compare_table, comparison_view, significance_marks, to_csv_rows
+
+    comps = compare_table(run, t)
+    marks = significance_marks(t, comps)
+    idx = {m: i for i, m in enumerate(t.methods)}
+    for (m, j) in marks:
+        cell = view["rows"][idx[m]]["cells"][j]
+        cell["text"], cell["worse"] = cell["text"] + " *", True
+    rows = to_csv_rows(comps)
+    csv_rows.extend(rows if not csv_rows else rows[1:])
+    return [comparison_view(c) for c in comps]
+
+
 def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True, viewer: bool = True,
                 rig: str | None = None, views: int | None = None, size: int | None = None,
                 align_protocol: str | None = None, progress: Callable | None = None, figures: bool = True,
@@ -236,11 +252,23 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
         (out / "methods" / page_name(m)).write_text(html, encoding="utf-8")
 
     # ---- index ---------------------------------------------------------------------------------------
-    tables = []
+    tables, paired_rows = [], []
     for name, t in sorted(per.items()):
         pi = t.protocols[0]
+        view = table_view(t, lambda m: mhref(m), stand_ins)
+        paired = _paired(run, t, view, paired_rows)
         tables.append({"name": name, "paper": pi.paper, "approximate": pi.approximate, "n_items": len(pi.items),
-                       **table_view(t, lambda m: mhref(m), stand_ins)})
+                       **view, "paired": paired})
+    if len(paired_rows) > 1:  # every pair of every column, full precision (the sections show them rounded)
+        import io
+
+        from svrbench.reports.formats import SafeCsvWriter
+
+        buf = io.StringIO()
+        w = SafeCsvWriter(buf)
+        for row in paired_rows:
+            w.writerow(row)
+        (out / "paired.csv").write_text(buf.getvalue(), encoding="utf-8")
     figs = []
     if figures:
         try:
