@@ -9,7 +9,8 @@ An item without an image gets its reference view rendered from the GT mesh (albe
 at its JSON camera, else at a seeded default camera (:func:`~svrbench.datasets.views.seeded_camera`);
 the item's ``meta["view_source"]`` and the view's ``source`` then say ``"rendered-from-gt"``. A GT mesh
 that cannot be read gives its item ``meta["error"]`` (the runner fails that item) instead of failing
-the dataset; a sidecar or image that is not a regular file (a FIFO, a device) is refused, never opened.
+the dataset, and so does a mesh, sidecar or image that is not a regular file (a FIFO, a device: refused,
+never opened) or a sidecar that is malformed: every such item fails alone, the others run.
 """
 
 from __future__ import annotations
@@ -31,9 +32,16 @@ def read_sidecar(path: Path) -> tuple[Camera | None, str | None]:
     """(camera or None, category or None) from an ``<id>.json`` sidecar."""
     from svrbench.bench.core.imageio import read_json_object
 
+    from svrbench.bench.core.imageio import check_pixels
+
     d = read_json_object(path)
     cd = d.get("camera", d)
     cam = Camera.from_dict(cd, where=str(path)) if isinstance(cd, dict) and any(k in cd for k in _CAMERA_KEYS) else None
+    if cam is not None:
+        try:
+            check_pixels(int(cam.width), int(cam.height), path)  # the camera's image, before any buffer
+        except InputError as e:
+            raise InputError(path, f"camera {e.problem}") from None
     cat = d.get("category")
     return cam, (str(cat) if cat is not None else None)
 
@@ -55,7 +63,8 @@ class FolderDataset:
         self.category = category
         if not self.root.is_dir():
             raise InputError(self.root, "dataset folder not found")
-        meshes = sorted(p for p in self.root.iterdir() if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
+        # every entry with a mesh suffix but a folder: a FIFO or broken link is an item that fails alone
+        meshes = sorted(p for p in self.root.iterdir() if p.suffix.lower() in MESH_SUFFIXES and not p.is_dir())
         if not meshes:
             raise InputError(self.root, f"no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder")
         seen: dict[str, Path] = {}
@@ -77,12 +86,19 @@ class FolderDataset:
         from svrbench.bench.render.reference import seeded_camera
         from svrbench.datasets.views import mesh_vertices
 
+        from svrbench.bench.core.inputs import check_input_file
+
         side = self.root / f"{oid}.json"
-        cam, cat = read_sidecar(side) if os.path.lexists(side) else (None, None)  # a FIFO is refused, not read
+        meta: dict[str, object] = {"dataset": "folder"}
+        try:
+            check_input_file(mesh, what="mesh file")
+            cam, cat = read_sidecar(side) if os.path.lexists(side) else (None, None)  # a FIFO is refused, not read
+        except InputError as e:  # this item fails alone (meta["error"]); the others run
+            cam, cat, meta["error"] = None, None, str(e)
         image, mask = self._find(oid), self._find(f"{oid}_mask")
-        meta: dict[str, object] = {"dataset": "folder", "camera_source": "json" if cam else None}
+        meta["camera_source"] = "json" if cam else None
         if image is None:
-            if cam is None:
+            if cam is None and "error" not in meta:
                 try:
                     cam = seeded_camera(mesh_vertices(mesh, self.frame), oid, self.seed)
                     meta["camera_source"] = "seeded-default"
@@ -103,8 +119,10 @@ class FolderDataset:
 
     def reference_view(self, item: Item) -> View:
         from svrbench.bench.core.imageio import read_view
+        from svrbench.datasets.spec import raise_item_error
         from svrbench.datasets.views import render_reference_view
 
+        raise_item_error(item)
         if item.image_path:
             return read_view(item.image_path, item.mask_path, item.camera, source="dataset")
         return render_reference_view(item)

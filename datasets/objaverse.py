@@ -16,8 +16,6 @@ metadata is present), which applies to anything published from it.
 
 from __future__ import annotations
 
-import gzip
-import json
 from pathlib import Path
 
 from svrbench.bench.core.errors import InputError
@@ -35,18 +33,12 @@ MAX_INDEX_BYTES = 1 << 30
 
 def read_index(root: Path, stem: str, what: str):
     """``<root>/<stem>.json`` or ``.json.gz`` parsed, or None when neither exists; InputError naming it if unreadable."""
-    from svrbench.bench.core.inputs import check_input_file
+    from svrbench.bench.core.jsonio import load_json_input
 
     for name in (f"{stem}.json", f"{stem}.json.gz"):
         p = root / name
-        if p.exists():
-            check_input_file(p, MAX_INDEX_BYTES, what)
-            try:
-                raw = gzip.decompress(p.read_bytes()) if name.endswith(".gz") else p.read_bytes()
-                return json.loads(raw.decode("utf-8"))
-            except (OSError, EOFError, UnicodeDecodeError, ValueError) as e:
-                raise InputError(p, f"cannot be read as {'gzipped ' if name.endswith('.gz') else ''}JSON "
-                                    f"({type(e).__name__})") from None
+        if p.exists() or p.is_symlink():
+            return load_json_input(p, MAX_INDEX_BYTES, what)  # a .gz inflated within the inflate cap
     return None
 
 

@@ -25,7 +25,6 @@ An annotation with a missing key, a bad value or a missing file gives its item `
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -51,13 +50,9 @@ SPEC = DatasetSpec(
 
 def read_json_index(path: Path, what: str):
     """A dataset index JSON file (any top-level type); InputError naming it when absent or unreadable."""
-    from svrbench.bench.core.inputs import check_input_file
+    from svrbench.bench.core.jsonio import load_json_input
 
-    p = check_input_file(path, MAX_INDEX_BYTES, what)
-    try:
-        return json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise InputError(p, f"cannot be read as JSON ({type(e).__name__}: {e})") from None
+    return load_json_input(path, MAX_INDEX_BYTES, what)
 
 
 def pix3d_camera(entry: dict, where: str):

@@ -8,7 +8,6 @@ PNGs are written with :func:`svrbench.bench.core.color.to_uint8`, the one quanti
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,7 @@ import numpy as np
 from svrbench.bench.core.camera import Camera
 from svrbench.bench.core.color import to_uint8
 from svrbench.bench.core.errors import InputError
-from svrbench.bench.core.inputs import MAX_IMAGE_BYTES, MAX_JSON_BYTES, check_input_file
+from svrbench.bench.core.inputs import MAX_IMAGE_BYTES, MAX_JSON_BYTES, open_input
 from svrbench.bench.core.view import View
 
 
@@ -56,11 +55,11 @@ def _open(path: Path, max_side: int | None = None):
 
     from PIL import Image, UnidentifiedImageError
 
-    check_input_file(path, MAX_IMAGE_BYTES, "image file")
+    fh = open_input(path, MAX_IMAGE_BYTES, "image file")  # regular files only, checked on the open file
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-            img = Image.open(path)  # reads the header only
+            img = Image.open(fh)  # reads the header only
             check_pixels(*img.size, path, max_side)  # from the header, before decoding
             img.load()
     except Image.DecompressionBombError as e:
@@ -70,6 +69,8 @@ def _open(path: Path, max_side: int | None = None):
         if isinstance(e, InputError):
             raise
         raise InputError(path, f"cannot be read as an image ({type(e).__name__})") from None
+    finally:
+        fh.close()
     return img
 
 
@@ -143,11 +144,10 @@ def write_view(view: View, rgb_path: str | Path, mask_path: str | Path) -> None:
 
 def read_json_object(path: str | Path) -> dict:
     """A JSON file holding an object; InputError (file not found / not JSON / not an object) naming it."""
-    p = check_input_file(path, MAX_JSON_BYTES, "JSON file")
-    try:
-        d = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise InputError(p, f"cannot be read as JSON ({type(e).__name__}: {e})") from None
+    from svrbench.bench.core.jsonio import load_json_input
+
+    p = Path(path)
+    d = load_json_input(p, MAX_JSON_BYTES, "JSON file")
     if not isinstance(d, dict):
         raise InputError(p, "must be a JSON object")
     return d
@@ -158,4 +158,9 @@ def read_camera_json(path: str | Path, key: str | None = None) -> Camera:
     d = read_json_object(path)
     if key is not None and isinstance(d.get(key), dict):
         d = d[key]
-    return Camera.from_dict(d, where=str(Path(path)))
+    cam = Camera.from_dict(d, where=str(Path(path)))
+    try:
+        check_pixels(int(cam.width), int(cam.height), path)  # a sidecar's image size, before any buffer
+    except InputError as e:
+        raise InputError(path, f"camera {e.problem}") from None
+    return cam

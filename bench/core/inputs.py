@@ -91,12 +91,13 @@ def read_input(path: str | Path, max_bytes: int, what: str = "file") -> bytes:
     return data
 
 
-def inflate_gzip(path: str | Path, max_bytes: int = MAX_JSON_BYTES, max_inflated: int = MAX_INFLATED_BYTES,
+def inflate_gzip(path: str | Path, max_bytes: int = MAX_JSON_BYTES, max_inflated: int | None = None,
                  what: str = "gzip file") -> bytes:
-    """The inflated content of a gzip file, refused once it passes ``max_inflated`` bytes (a small file
-    can inflate to gigabytes) or when it is corrupt."""
+    """The inflated content of a gzip file, refused once it passes ``max_inflated`` bytes (default
+    :data:`MAX_INFLATED_BYTES`; a small file can inflate to gigabytes) or when it is corrupt."""
     import zlib
 
+    max_inflated = MAX_INFLATED_BYTES if max_inflated is None else max_inflated
     raw = read_input(path, max_bytes, what)
     d = zlib.decompressobj(16 + zlib.MAX_WBITS)
     out, size, chunk = [], 0, 1 << 20

@@ -17,15 +17,35 @@ from svrbench.bench.core.errors import InputError
 def read_toml(path: str | Path) -> dict:
     """The parsed table; InputError naming ``path`` when it is missing, not a regular file (a FIFO would
     block), over the text-input bound, unreadable or not TOML."""
-    from svrbench.bench.core.inputs import MAX_JSON_BYTES, check_input_file
+    from svrbench.bench.core.inputs import MAX_JSON_BYTES, read_input
 
-    path = check_input_file(path, MAX_JSON_BYTES, "TOML file")
+    path = Path(path)
+    raw = read_input(path, MAX_JSON_BYTES, "TOML file")
     try:
-        return tomllib.loads(path.read_text())
-    except (OSError, UnicodeDecodeError) as e:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as e:
         raise InputError(path, f"cannot be read: {e}") from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(path, f"invalid TOML: {e}") from None
+    except RecursionError:
+        raise InputError(path, "invalid TOML: nested too deeply") from None
+
+
+def load_json_input(path: str | Path, max_bytes: int | None = None, what: str = "JSON file") -> Any:
+    """A JSON input file (``.gz``: inflated within :data:`~svrbench.bench.core.inputs.MAX_INFLATED_BYTES`)
+    read through the input guard and parsed; InputError naming it when it is not a regular file, over
+    ``max_bytes`` (default the text-input bound), not UTF-8, not JSON or nested too deeply."""
+    from svrbench.bench.core.inputs import MAX_JSON_BYTES, inflate_gzip, read_input
+
+    path = Path(path)
+    limit = MAX_JSON_BYTES if max_bytes is None else max_bytes
+    raw = inflate_gzip(path, limit, what=what) if path.name.endswith(".gz") else read_input(path, limit, what)
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except RecursionError:
+        raise InputError(path, "cannot be read as JSON (nested too deeply)") from None
+    except (UnicodeDecodeError, ValueError) as e:
+        raise InputError(path, f"cannot be read as JSON ({type(e).__name__}: {e})") from None
 
 
 def jsonable(x: Any) -> Any:
@@ -79,7 +99,7 @@ def read_json(path: str | Path) -> Any | None:
     """The parsed file, or None when it is missing or unreadable (a torn write is never left behind)."""
     try:
         return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return None
 
 

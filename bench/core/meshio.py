@@ -37,7 +37,10 @@ def _guarded_resolver(path: Path):
         refused: list = []
 
         def get(self, name: str):
-            target = self.absolute(name)  # ValueError when it escapes the mesh's folder (trimesh's rule)
+            try:
+                target = self.absolute(name)  # ValueError when it escapes the mesh's folder (trimesh's rule)
+            except (RuntimeError, OSError):  # a symbolic link loop: the guard below names it
+                target = Path(self.parent) / name.strip()
             if not os.path.lexists(target):
                 return super().get(name)  # trimesh's fall-backs (a stripped or base name), each guarded below
             try:
@@ -130,14 +133,16 @@ class _embedded_image_bound:
         self._w = warnings.catch_warnings(record=True)
         self._log = self._w.__enter__()
         warnings.simplefilter("always", Image.DecompressionBombWarning)
-        self.big: list[str] = []
+        self.big: list[int] = []
         return self.big
 
     def __exit__(self, *exc):
         from PIL import Image
 
-        self.big.extend(str(w.message).split(" could")[0] for w in self._log
-                        if issubclass(w.category, Image.DecompressionBombWarning))
+        import re
+
+        self.big.extend(int(re.search(r"\d+", str(w.message)).group()) for w in self._log
+                        if issubclass(w.category, Image.DecompressionBombWarning) and re.search(r"\d+", str(w.message)))
         self._w.__exit__(*exc)
         Image.MAX_IMAGE_PIXELS = self._old
         return False
@@ -170,7 +175,7 @@ def read_scene(path: str | Path, frame: str = "y-up", materials: bool = True) ->
     if resolver.refused:
         raise resolver.refused[0]
     if big:
-        raise InputError(path, f"has an embedded image over the {_max_pixels()}-pixel limit ({big[0]})")
+        raise InputError(path, f"has an embedded image of {big[0]} pixels, over the {_max_pixels()}-pixel limit")
     parts = []
     for node in scene.graph.nodes_geometry:
         transform, geom_name = scene.graph[node]

@@ -164,8 +164,8 @@ def _read(path: Path):
             return None
         with np.load(path, allow_pickle=False) as z:
             pts, nrm, mode_ = z["points"], z["normals"], str(z["mode"])
-    except (OSError, ValueError, KeyError):
-        return None  # unreadable or foreign: recomputed (and rewritten)
+    except Exception:  # unreadable, truncated (BadZipFile, EOFError) or foreign: recomputed and rewritten
+        return None
     if pts.dtype != np.float64 or pts.ndim != 2 or pts.shape[1:] != (3,) or nrm.shape != pts.shape:
         return None
     return PointSet(pts, nrm, mode_)

@@ -80,9 +80,14 @@ def _gt_views(item, rig, cams, spec, reference_view, gt_scene, cache: Path | Non
         return [(_prepare(rgb, alpha, spec) if need_rgb else None, mask)]
     passname = "rgb-mask" if need_rgb else "mask"
     key = cache / (safe_name(f"{item.id}-{rig}-{spec.size}-{spec.spp}-{passname}") + ".npz") if cache else None
-    if key is not None and key.exists():
-        with np.load(key) as z:
-            return list(zip(z["rgb"] if need_rgb else [None] * len(z["mask"]), z["mask"]))
+    if key is not None and key.is_file():
+        try:
+            with np.load(key, allow_pickle=False) as z:
+                got = list(zip(z["rgb"] if need_rgb else [None] * len(z["mask"]), z["mask"]))
+            if len(got) == len(cams):
+                return got
+        except Exception:  # truncated or foreign (BadZipFile, EOFError, KeyError, ...): a miss, rewritten below
+            pass
     scene = gt_scene()
     out = []
     for c in cams:

@@ -44,6 +44,7 @@ class Task:
     error: str | None = None  # the item's inputs cannot be read: every protocol fails with this text
     resources: dict = field(default_factory=dict)  # the method's requests ({"cpu", "gpu", "ram_gb"}), for Ray
     version: str = ""  # MethodInfo.version, built in the driver: part of every cache key of the task
+    recompute: bool = False  # --force: reconstruct again even when the work dir holds a current mesh
 
 
 @dataclass
@@ -150,7 +151,8 @@ class Runner:
                     else:
                         todo.append(pn)
                 if todo:
-                    tasks.append(Task(m, item, tuple(todo), keys, ih, error, self.resources.get(m.label, {}), version))
+                    tasks.append(Task(m, item, tuple(todo), keys, ih, error, self.resources.get(m.label, {}), version,
+                                      self.force))
         return tasks, cached
 
     # ---- execution -----------------------------------------------------------------------------
@@ -244,8 +246,8 @@ class Runner:
 
         work = run_path(self.out, "work", task.method.label, task.item.id)
         rkey = digest([task.method.fingerprint(), task.version, self.cfg.seed, task.input_hash])
-        cached = ReconstructionInfo.load(work / "reconstruction.json")
-        if cached is not None and cached.key == rkey and Path(cached.mesh_path).exists():
+        cached = None if task.recompute else ReconstructionInfo.load(work / "reconstruction.json")
+        if cached is not None and cached.key == rkey and _output_intact(cached):
             return cached
         method = self.registry.get(task.method.id, **task.method.options)
         info = method.info()
@@ -352,6 +354,15 @@ def _portable(cfg: RunConfig) -> RunConfig:
 
 
 _WORKER_RUNNER: "Runner | None" = None
+
+
+def _output_intact(info: ReconstructionInfo) -> bool:
+    """The cached mesh is still the one hashed when it was made (a truncated or edited file is not reused)."""
+    p = Path(info.mesh_path)
+    try:
+        return p.is_file() and bool(info.output_hash) and file_sha256(p) == info.output_hash
+    except OSError:
+        return False
 
 
 def _run_in_worker(cfg: RunConfig, prov: dict, task: Task) -> list[dict]:

@@ -160,8 +160,10 @@ def test_bad_image_names_the_file(tmp_path):
     with pytest.raises(InputError, match="x.png"):
         ds.reference_view(ds.items()[0])
     (tmp_path / "x.json").write_text("{bad json")
+    ds = load_dataset("folder", root=tmp_path)  # a bad sidecar fails its own item, not the dataset
+    assert "x.json" in ds.items()[0].meta["error"]
     with pytest.raises(InputError, match="x.json"):
-        load_dataset("folder", root=tmp_path).items()
+        ds.reference_view(ds.items()[0])
 
 
 def test_registry_errors(tmp_path):

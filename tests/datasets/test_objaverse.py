@@ -71,7 +71,7 @@ def test_objaverse_uids_categories_and_missing_glb(tmp_path):
     with pytest.raises(InputError, match="unknown LVIS categories: sofa"):
         load_dataset("objaverse", root=tmp_path, categories=["sofa"])
     (tmp_path / "lvis-annotations.json.gz").write_bytes(b"not gzip")
-    with pytest.raises(InputError, match="lvis-annotations.json.gz: cannot be read as gzipped JSON"):
+    with pytest.raises(InputError, match="lvis-annotations.json.gz: cannot be inflated"):
         load_dataset("objaverse", root=tmp_path)
     with pytest.raises(InputError, match="Objaverse folder not found"):
         load_dataset("objaverse", root=tmp_path / "nope")

@@ -197,6 +197,14 @@ def _left(before: set[int]) -> set[int]:
     return {p for p in procs.descendants(os.getpid()) if p not in before and alive(p) and not _session_helper(p)}
 
 
+def _other_session(folder: str, name: str) -> bool:
+    """``pytest-N`` in pytest's per-user temporary root: another pytest session started meanwhile (a
+    machine shared by several test runs), not a write of this case."""
+    import re
+
+    return Path(folder).name.startswith("pytest-of-") and re.fullmatch(r"pytest-\d+", name) is not None
+
+
 def _listings(tmp_path: Path) -> dict[str, set[str]]:
     places = [Path.cwd(), *list(tmp_path.parents)[:2]]
     return {str(p): set(os.listdir(p)) for p in places if p.is_dir()}
@@ -227,5 +235,6 @@ def corpus_hygiene(request, tmp_path):
             pass
     assert not cmds, f"processes left behind by {request.node.nodeid}: {cmds}"
     after = _listings(tmp_path)
-    escaped = {k: sorted(after[k] - v) for k, v in listed.items() if k in after and after[k] - v}
+    escaped = {k: sorted(n for n in after[k] - v if not _other_session(k, n)) for k, v in listed.items() if k in after}
+    escaped = {k: v for k, v in escaped.items() if v}
     assert not escaped, f"written outside tmp_path by {request.node.nodeid}: {escaped}"

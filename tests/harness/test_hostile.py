@@ -103,11 +103,37 @@ def test_fifo_image_fails_its_item_without_hanging(tmp_path, capsys):
     assert recs[("oracle", "tiny", "brick")]["status"] == "ok"
 
 
-def test_fifo_camera_sidecar_is_refused_with_one_line(tmp_path, capsys):
+@pytest.mark.parametrize("sidecar", ["fifo", "not-json", "deep", "huge-camera", "bad-camera"])
+def test_bad_camera_sidecar_fails_its_item_alone(tmp_path, capsys, sidecar):
     cfg, out = write_run(tmp_path, '[[methods]]\nid = "oracle"\n')
-    os.mkfifo(tmp_path / "meshes" / "ball.json")
-    line = one_error(capsys, "run", cfg, "--quiet", "--inline")
-    assert "ball.json" in line and "FIFO" in line
+    side = tmp_path / "meshes" / "ball.json"
+    if sidecar == "fifo":
+        os.mkfifo(side)
+    else:
+        side.write_text({"not-json": "{oops", "deep": "[" * 100_000 + "]" * 100_000,
+                         "huge-camera": json.dumps({"elevation": 20, "azimuth": 0, "radius": 2, "width": 10 ** 6,
+                                                    "height": 10 ** 6}),
+                         "bad-camera": json.dumps({"elevation": "high", "azimuth": 0, "radius": 2})}[sidecar])
+    assert cli(capsys, "run", cfg, "--quiet", "--inline")[0] == 0  # the README: an item's bad files fail it alone
+    recs = records(out)
+    bad = recs[("oracle", "tiny", "ball")]
+    assert bad["status"] == "failed" and "ball.json" in bad["error"], bad["error"]
+    assert {"fifo": "FIFO", "not-json": "cannot be read as JSON", "deep": "nested too deeply",
+            "huge-camera": "over the 67108864-pixel limit", "bad-camera": "bad camera value"}[sidecar] in bad["error"]
+    assert recs[("oracle", "tiny", "brick")]["status"] == "ok"
+
+
+@pytest.mark.parametrize("kind", ["fifo", "broken"])
+def test_special_mesh_file_in_a_folder_dataset_fails_its_item_alone(tmp_path, capsys, kind):
+    cfg, out = write_run(tmp_path, '[[methods]]\nid = "oracle"\n')
+    p = tmp_path / "meshes" / "odd.obj"
+    os.mkfifo(p) if kind == "fifo" else os.symlink(tmp_path / "nowhere.obj", p)
+    assert cli(capsys, "run", cfg, "--quiet", "--inline")[0] == 0
+    recs = records(out)
+    bad = recs[("oracle", "tiny", "odd")]
+    assert bad["status"] == "failed" and "odd.obj" in bad["error"]
+    assert ("FIFO" if kind == "fifo" else "broken symbolic link") in bad["error"]
+    assert recs[("oracle", "tiny", "ball")]["status"] == "ok"
 
 
 def test_huge_header_image_and_1e300_gt_fail_their_items(tmp_path, capsys):
