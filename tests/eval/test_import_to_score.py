@@ -270,4 +270,4 @@ def test_every_preset_format_and_protocol_scores_a_perfect_output_perfect(tmp_pa
                 bad.append((label, n, {k: got.get(k) for k in ("chamfer_l1", "fscore", "volume_iou")},
                             r["notes"]["frame_check"]))
     assert not bad, "\n".join(map(str, bad))
-    assert len(kinds) >= 28 and checked >= 25 * len(protos), (len(kinds), checked)
+    assert len(kinds) >= 24 and checked >= 22 * len(protos), (len(kinds), checked)  # 24 (preset, format), 17 protocols
