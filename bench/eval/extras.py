@@ -133,8 +133,11 @@ def normal_map_metrics(pred, gt, spec, pred_to_gt, camera) -> tuple[dict, dict, 
     skipped = {}
     for k in keys:
         if metrics.get(k) is None:
-            skipped[k] = ("no GT pixel is sharp" if k.startswith("sharp:") and not sum(v.n_sharp for v in views)
-                          else "no pixel covered by both GT and prediction")
+            if not k.startswith("sharp:"):
+                skipped[k] = "no pixel covered by both GT and prediction"
+            else:
+                skipped[k] = (f"no GT pixel is sharp (> {spec.sharp_deg:g} deg to a neighbour)"
+                              if not sum(v.n_sharp for v in views) else "the prediction covers no sharp GT pixel")
     notes = {"normal_maps": {"rig": spec.rig, "views": len(views), "size": spec.size,
                              "gt_pixels": sum(v.n_gt for v in views), "pred_pixels": sum(v.n_pred for v in views),
                              "both_pixels": sum(v.n_both for v in views), "sharp_pixels": sum(v.n_sharp for v in views),
