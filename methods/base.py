@@ -19,7 +19,11 @@ class MethodInfo:
 
     ``needs``: inputs beyond the reference RGB view, from {"mask", "camera", "gt_mesh"}
     (``gt_mesh`` only for oracle-style validation methods). ``output_frame``: the frame spec of the
-    meshes it writes (see ``svrbench.bench.core.frames``). ``resources``: e.g. {"gpu": 0, "ram_gb": 1}.
+    meshes it writes (see ``svrbench.bench.core.frames``). ``placement`` (one of :data:`PLACEMENTS`):
+    what that frame is: ``"gt"`` metric in the GT's frame (the item's camera places it), ``"view_aligned"``
+    oriented by the input view and turned by its azimuth, in the method's own unit and position, or
+    ``"normalized"`` its own object frame and unit; a reconstruction's ``meta["placement"]`` says it per
+    output. ``resources``: e.g. {"gpu": 0, "ram_gb": 1}.
     """
 
     id: str
@@ -28,9 +32,11 @@ class MethodInfo:
     output_frame: str = "y-up"
     resources: Mapping[str, float] = field(default_factory=dict)
     description: str = ""
+    placement: str = "gt"
 
 
 NEEDS = ("mask", "camera", "gt_mesh")
+PLACEMENTS = ("gt", "view_aligned", "normalized")  # what a method's output frame is (MethodInfo.placement)
 #: ``baseline`` (a simple reference point), ``validation`` (uses the GT to check the harness),
 #: ``published`` (a paper's method, or its official code), ``ours`` (a model of this project, not a
 #: paper's), ``adapter`` (runs outputs, models or commands made elsewhere)
@@ -48,7 +54,7 @@ class MethodSpec:
     of :data:`KINDS`. ``stand_in``: parts of a published method are replaced (oracle or degraded
     inputs); its id and description say so. ``options``: option name -> one line (defaults live in
     the factory's signature). ``version`` / ``needs`` / ``output_frame`` / ``resources`` (``gpu``,
-    ``ram_gb``, ``cpu``): as in :class:`MethodInfo`, the values with default options."""
+    ``ram_gb``, ``cpu``), ``placement``: as in :class:`MethodInfo`, the values with default options."""
 
     id: str
     target: str
@@ -60,6 +66,7 @@ class MethodSpec:
     output_frame: str = "y-up"
     resources: Mapping[str, float] = field(default_factory=dict)
     options: Mapping[str, str] = field(default_factory=dict)
+    placement: str = "gt"
 
     def __post_init__(self):
         where = f"method spec {self.id!r}"
@@ -72,17 +79,20 @@ class MethodSpec:
         bad = sorted(set(self.needs) - set(NEEDS))
         if bad:
             raise InputError(where, f"needs {bad} not in {', '.join(NEEDS)}")
+        if self.placement not in PLACEMENTS:
+            raise InputError(where, f"placement {self.placement!r} is not one of {', '.join(PLACEMENTS)}")
 
     def info(self, **changes) -> MethodInfo:
         """The :class:`MethodInfo` this spec declares, with ``changes`` (fields a method's options set)."""
         return replace(MethodInfo(id=self.id, version=self.version, needs=tuple(self.needs),
                                   output_frame=self.output_frame, resources=dict(self.resources),
-                                  description=self.description), **changes)
+                                  description=self.description, placement=self.placement), **changes)
 
     def to_json(self) -> dict:
         return {"id": self.id, "target": self.target, "description": self.description, "kind": self.kind,
                 "stand_in": self.stand_in, "version": self.version, "needs": list(self.needs),
-                "output_frame": self.output_frame, "resources": dict(self.resources), "options": dict(self.options)}
+                "output_frame": self.output_frame, "placement": self.placement, "resources": dict(self.resources),
+                "options": dict(self.options)}
 
 
 @dataclass(frozen=True)

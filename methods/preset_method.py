@@ -209,7 +209,7 @@ class PresetMethod:
 
         p = self.preset
         return MethodInfo(id=p.id, version=f"{p.id}@{p.commit[:12]}", needs=("mask", "camera"),
-                          output_frame=p.frame().spec(), resources=dict(p.resources),
+                          output_frame=p.frame().spec(), resources=dict(p.resources), placement=p.frame().placement,
                           description=f"{p.name} (official code, preset {Path(p.path).name})")
 
     def requirements(self, probe_modules: bool = True) -> list[Missing]:
@@ -253,7 +253,7 @@ class PresetMethod:
         fr = p.frame(fmt)
         az = view.camera.azimuth if getattr(view, "camera", None) is not None else None
         meta = {**rec.meta, "preset": p.id, "commit": p.commit, "output": str(found), "format": fmt,
-                "frame": {"declared": p.path + f" [frames.{fmt}]", "status": fr.status,
+                "placement": fr.placement, "frame": {"declared": p.path + f" [frames.{fmt}]", "status": fr.status,
                           "view_aligned": fr.view_aligned, "input_azimuth_applied_deg": az if fr.view_aligned else None}}
         if pinfo is not None:
             meta["point_output"] = pinfo

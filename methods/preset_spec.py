@@ -66,6 +66,13 @@ class FrameDecl:
     def scale(self) -> float:
         return 0.5 / self.box_half_extent if self.box_half_extent else 1.0
 
+    @property
+    def placement(self) -> str:
+        """What the converted output is (``methods.base.PLACEMENTS``): ``"view_aligned"`` (turned by the
+        input azimuth into the dataset's orientation; the method's own unit and centre) or ``"normalized"``
+        (its own object frame). No preset output is metric in the GT's frame."""
+        return "view_aligned" if self.view_aligned else "normalized"
+
     def matrix(self):
         """3x3: this format's coordinates -> the view-aligned canonical frame (unit box when known)."""
         from svrbench.bench.core.frames import method_frame_matrix

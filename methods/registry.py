@@ -76,7 +76,7 @@ def preset_specs() -> dict[str, MethodSpec]:
         out[pid] = MethodSpec(
             pid, target, f"preset: {p.name} (official code{'' if p.runnable else '; import only'})", "published",
             version=f"{p.id}@{p.commit[:12]}", needs=("mask", "camera"), output_frame=p.frame().spec(),
-            resources=dict(p.resources), options=dict(PRESET_OPTIONS))
+            resources=dict(p.resources), options=dict(PRESET_OPTIONS), placement=p.frame().placement)
     return out
 
 

@@ -50,6 +50,7 @@ class Row:
     aligned: bool = False  # the record carries an alignment (the protocol aligned this cell)
     converged: bool | None = None  # alignment.converged; None: the record does not say
     on_bound: bool | None = None  # alignment.on_bound (the fitted scale on a search bound); None: not said
+    frame_plausible: bool | None = None  # notes.frame_check.plausible (the native placement); None: not said
 
     @property
     def run_time_s(self) -> float | None:
@@ -175,6 +176,7 @@ def parse_record(data: object, path: Path) -> Row:
         paper=rec.protocol.get("paper") if isinstance(rec.protocol.get("paper"), str) else None,
         trace=_trace(list(rec.trace)),
         aligned=alignment is not None, converged=_flag(alignment, "converged"), on_bound=_flag(alignment, "on_bound"),
+        frame_plausible=_flag(rec.notes.get("frame_check") if isinstance(rec.notes, Mapping) else None, "plausible"),
     )
 
 

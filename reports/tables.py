@@ -143,6 +143,7 @@ class Table:
     resamples: int = BOOTSTRAP_RESAMPLES
     seed: int = BOOTSTRAP_SEED
     alignments: Mapping[tuple[str, str], AlignmentCounts] = field(default_factory=dict)
+    frame_flags: Mapping[tuple[str, str], tuple[int, int]] = field(default_factory=dict)  # (implausible, checked)
 
     @property
     def multi_protocol(self) -> bool:
@@ -235,7 +236,7 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
     A column's comparison set is the methods that have any record under its protocol.
     """
     protos = sorted(set(protocols) if protocols else set(run.protocols))
-    columns, stats, cells, infos, alignments = [], [], {}, [], {}
+    columns, stats, cells, infos, alignments, frame_flags = [], [], {}, [], {}, {}
     methods_all = sorted({r.method for r in run.records if r.protocol in protos})
     for p in protos:
         recs = [r for r in run.records if r.protocol == p]
@@ -248,6 +249,9 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
         for m in methods:
             if (ac := AlignmentCounts.of(r for r in recs if r.method == m)).aligned:
                 alignments[(p, m)] = ac
+            checked = [r.frame_plausible for r in recs if r.method == m and r.status == "ok" and r.frame_plausible is not None]
+            if checked:
+                frame_flags[(p, m)] = (sum(v is False for v in checked), len(checked))
         keys = {k for r in recs for k in r.metrics}
         keys = {k for k in keys if "@" in k or not any(q.startswith(k + "@") for q in keys)}
         for key in _select(keys, metrics):
@@ -265,7 +269,8 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
               if (t := r.run_time_s) is not None]
         times[m] = median(ts) if ts else None
     table = Table(title or ("main" if len(protos) > 1 else f"protocol {protos[0]}"), tuple(infos),
-                  tuple(methods_all), tuple(columns), tuple(stats), cells, times, (), resamples, seed, alignments)
+                  tuple(methods_all), tuple(columns), tuple(stats), cells, times, (), resamples, seed, alignments,
+                  frame_flags)
     return _with_notes(table)
 
 
@@ -300,8 +305,13 @@ def _with_notes(t: Table) -> Table:
         for m in info.methods:
             if (ac := t.alignments.get((info.name, m))) is not None:
                 notes.append(f"{info.name} / {m}, of its ok aligned records: {ac.text()}.")
+            bad, n = t.frame_flags.get((info.name, m), (0, 0))
+            if bad:
+                notes.append(f"{info.name} / {m}: FRAME CHECK: {bad} of {n} native placements implausible (a bbox "
+                             "side off by more than 2x or the centre off by more than 0.25 of the GT's longest side): "
+                             "its native scores compare a prediction in another frame.")
     return Table(t.title, t.protocols, t.methods, t.columns, t.stats, t.cells, t.times, tuple(notes),
-                 t.resamples, t.seed, t.alignments)
+                 t.resamples, t.seed, t.alignments, t.frame_flags)
 
 
 def build_tables(run: Run, metrics: Sequence[str] | None = None, **kw) -> tuple[Table, dict[str, Table]]:

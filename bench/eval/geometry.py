@@ -158,6 +158,23 @@ def frame_check(pred_vertices: np.ndarray, gt_vertices: np.ndarray) -> dict:
     return {"extent_ratio": [round(float(x), 4) for x in ratio], "centroid_offset": round(off, 4), "plausible": ok}
 
 
+def placement_conflict(protocol: Protocol, placement: str) -> str | None:
+    """Why ``protocol``'s unaligned scores cannot be taken for a prediction whose frame is ``placement``
+    (``methods.base.PLACEMENTS``), or None: ``apply = "gt"`` compares in the GT's metric frame, which only a
+    ``"gt"`` prediction is in; ``apply = "gt_only"`` takes the prediction in the protocol's normalised GT
+    frame, which a ``"normalized"`` (own object frame) prediction is not in."""
+    if placement in (None, "gt"):
+        return None
+    apply = protocol.normalize.apply
+    if apply == "gt":
+        return (f"the prediction is {placement} (its own unit and centre), protocol {protocol.name} compares it in "
+                "the GT's metric frame, and no conversion is defined for it")
+    if apply == "gt_only" and placement == "normalized":
+        return (f"the prediction is in its own object frame, protocol {protocol.name} takes it in the GT's "
+                "normalised frame, and no conversion is defined for it")
+    return None
+
+
 def _normalization_axes(frame: str, camera) -> np.ndarray | None:
     """(3,3) rows = the axes centre and extents are taken along (``normalize.frame``): None for the
     canonical frame; the item camera's OpenCV axes (x right, y down, z forward) for ``reference_camera``."""
@@ -212,13 +229,16 @@ def _volume_iou(pv, pf, gv, gf, ms: MetricSpec, seed: int):
 
 
 def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s: float = 0.0,
-                    item_id: str | None = None, pred_in: str = "protocol", camera=None) -> EvalResult:
+                    item_id: str | None = None, pred_in: str = "protocol", camera=None,
+                    pred_placement: str | None = None) -> EvalResult:
     """``item_id`` picks the GT's row of the protocol's ``gt_rotation`` table (no rotation without it).
     ``pred_in``: where the prediction lies: ``"protocol"`` (the frame the protocol expects,
     :attr:`Protocol.prediction_frame`; ``svrbench evaluate``) or ``"dataset"`` (the GT's frame as loaded,
     as ``svrbench run`` hands it over): then the GT's per-item rotation is applied to the prediction too,
     so it counts once either way. ``camera``: the item's input camera (``normalize.frame =
-    "reference_camera"`` needs it)."""
+    "reference_camera"`` needs it). ``pred_placement`` (``methods.base.PLACEMENTS``, or None: in the frame
+    the protocol expects, as ``svrbench evaluate`` takes it): what the prediction's frame is; :func:`placement_conflict` says which scores a placement cannot give (they are null with the
+    reason), and a metric GT-frame prediction gets the GT's normalisation under ``apply = "gt_only"``."""
     if pred_in not in ("protocol", "dataset"):
         raise ValueError(f"pred_in must be 'protocol' or 'dataset', got {pred_in!r}")
     from svrbench.bench.eval.gtcache import gt_point_set
@@ -235,7 +255,10 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
     cs_gt = normalization(gt.vertices, nz.center, nz.scale, nz.size, faces=gt.faces, axes=axes)
     gv = cs_gt.apply(gt.vertices)
     n_gt = cs_gt.similarity
-    if nz.apply == "gt_only":  # the prediction as given (SyncDreamer: it is in the rendering frame)
+    if nz.apply == "gt_only" and pred_placement == "gt":  # metric in the GT's frame: the GT's own normalisation
+        pv, n_pred = cs_gt.apply(pred.vertices), cs_gt.similarity
+        notes["pred_conversion"] = "a GT-frame (metric) prediction: the GT's normalisation applied to it"
+    elif nz.apply == "gt_only":  # the prediction as given (SyncDreamer: it is in the rendering frame)
         pv, n_pred = np.asarray(pred.vertices, np.float64), Similarity.identity()
     else:
         cs_pred = cs_gt if nz.apply == "gt" else normalization(pred.vertices, nz.center, nz.scale, nz.size,
@@ -323,6 +346,12 @@ def evaluate_meshes(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, load_s
                 skipped[NATIVE + "volume_iou"] = vn.reason
     if native:
         out.update({NATIVE + k: v for k, v in nat.items() if k in wanted})
+    conflict = placement_conflict(protocol, pred_placement)
+    if conflict:  # scores that compare frames the prediction is not in: null, with the reason
+        for k in [k for k in out if (k.startswith(NATIVE) or (protocol.alignment is None and k in wanted))]:
+            out[k] = None
+            skipped[k] = conflict
+        notes["placement"] = pred_placement
     timings["metrics_s"] = time.perf_counter() - t
 
     placement = Placement.of(n_pred, n_gt, aligned)

@@ -297,7 +297,7 @@ class Runner:
                                  gt_render_dir(self.out, task.input_hash), self.cfg.seed)
             # the prediction is in the dataset (GT) frame here: a protocol's [gt_rotation] turns it too
             res = evaluate_cell(meshes["pred"], meshes["gt"], proto, images, bool(task.item.textured), load_s,
-                                pred_in="dataset")
+                                pred_in="dataset", pred_placement=str(rec.meta.get("placement", "gt")))
             if rec.trace:
                 common["trace"] = tuple(evaluate_trace(rec.trace, rec.frame, meshes["gt"], proto, task.item.id,
                                                        pred_in="dataset", camera=task.item.camera))

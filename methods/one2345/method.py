@@ -15,12 +15,16 @@ for what they are, so the id says "oracle". What is kept is the paper's geometry
 4. Reconstruction: the visual hull of the 32 masks under those cameras (``hull.py``), instead of
    SparseNeuS (which also sees colour and has a learned prior).
 
-Output: GLB in the canonical frame (+Y up) of the estimated cameras: the object centred at the
-origin, the input camera at azimuth 0 (+Z), scale set by radius 1.2 against the true radius.
+Output: One-2-3-45's own frame is that of the estimated cameras (the object at the origin, the input
+camera at azimuth 0 (+Z) and the estimated elevation, radius 1.2: the scale is 1.2 / the true radius), kept
+as ``mesh_one2345_frame.glb``. The scored ``mesh.glb`` is that mesh taken into the GT's frame through the
+input camera, the conversion this frame defines: a point's camera coordinates under the estimated input
+camera, divided by that scale, are its camera coordinates under the item's camera (``placement = "gt"``).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 
@@ -110,6 +114,20 @@ class One2345OracleMethod:
         est_input = Camera(elevation, 0.0, RADIUS, c0.fov_deg, c0.width, c0.height)
         v, f = visual_hull(masks, [relative_camera(est_input, dp, da) for dp, da in deltas], self.resolution)
         sw.lap("hull")
-        out = write_mesh_glb(Path(workdir) / "mesh.glb", v, f)
-        meta["source_views"] = len(deltas)
-        return Reconstruction(str(out), "y-up", sw.timings(), camera=est_input, meta=meta)
+        own = write_mesh_glb(Path(workdir) / "mesh_one2345_frame.glb", v, f)
+        out = write_mesh_glb(Path(workdir) / "mesh.glb", to_gt_frame(v, est_input, c0), f)
+        meta.update(source_views=len(deltas), placement="gt", own_frame_mesh=str(own),
+                    conversion=f"One-2-3-45's frame (radius {RADIUS}, estimated elevation) -> the item camera's "
+                               f"(radius {c0.radius:.4g}, azimuth {c0.azimuth:.4g}): scale {c0.radius / RADIUS:.4g}")
+        return Reconstruction(str(out), "y-up", sw.timings(), camera=replace(c0, elevation=float(elevation)), meta=meta)
+
+
+def to_gt_frame(vertices, est_input, camera):
+    """(V,3) vertices in One-2-3-45's frame (its estimated input camera ``est_input``) -> the GT's frame of the
+    item's input ``camera``: camera coordinates under ``est_input`` scaled by ``camera.radius / est_input.radius``
+    are camera coordinates under ``camera`` (both look at their target with the same intrinsics)."""
+    import numpy as np
+
+    we, c2w = est_input.w2c_opencv(), camera.c2w_opencv()
+    q = (np.asarray(vertices, np.float64) @ we[:3, :3].T + we[:3, 3]) * (camera.radius / est_input.radius)
+    return q @ c2w[:3, :3].T + c2w[:3, 3]

@@ -216,7 +216,7 @@ def test_every_preset_format_and_protocol_scores_a_perfect_output_perfect(tmp_pa
     zup.export(root / "obj" / "model.obj")  # canonical (x, y, z) -> GSO z-up file (x, -z, y)
     az = GSODataset(root).items()[0].camera.azimuth
     assert 10 < az % 90 < 80  # a view turn that no axis swap can fake
-    methods, kinds = [], {}
+    methods, kinds, placements = [], {}, {}
     for preset in load_presets():
         for fmt in sorted(preset.frames):
             fr = preset.frame(fmt)
@@ -226,6 +226,7 @@ def test_every_preset_format_and_protocol_scores_a_perfect_output_perfect(tmp_pa
             target.parent.mkdir(parents=True, exist_ok=True)
             points = preset.output_type in POINT_TYPES and fmt in ("ply", "npz")
             kinds[label] = "points" if points else "mesh"
+            placements[label] = fr.placement
             if points:
                 pts, _ = trimesh.sample.sample_surface(m, 20000, seed=2)
                 p = to_method_frame(np.asarray(pts), fr, az)
@@ -250,7 +251,9 @@ def test_every_preset_format_and_protocol_scores_a_perfect_output_perfect(tmp_pa
     runner.protocols = {n: _matrix_protocol(p) for n, p in protos.items()}
     runner.protocol_hash = {n: p.fingerprint() for n, p in runner.protocols.items()}
     runner.run()
-    bad, checked = [], 0
+    from svrbench.bench.eval.geometry import placement_conflict
+
+    bad, checked, conflicts = [], 0, 0
     for label, kind in kinds.items():
         for n, p in runner.protocols.items():
             if kind == "points" and p.sampling.mode != "surface":
@@ -260,6 +263,12 @@ def test_every_preset_format_and_protocol_scores_a_perfect_output_perfect(tmp_pa
                 bad.append((label, n, r["status"], r.get("error")))
                 continue
             got, checked = r["metrics"], checked + 1
+            why = placement_conflict(p, placements[label])
+            if why:  # the protocol needs a frame this output is not in (item 9): null with the reason, not a score
+                if any(v is not None for v in got.values()) or why not in r["skipped"].values():
+                    bad.append((label, n, "expected null with the reason", got, r["skipped"]))
+                conflicts += 1
+                continue
             if p.sampling.mode in ("vertices", "visible-depth") and p.alignment is None:
                 ok = got.get("chamfer_l1", 0.0) <= 1e-6 and got.get("volume_iou", 1.0) == 1.0
             else:
@@ -271,3 +280,41 @@ def test_every_preset_format_and_protocol_scores_a_perfect_output_perfect(tmp_pa
                             r["notes"]["frame_check"]))
     assert not bad, "\n".join(map(str, bad))
     assert len(kinds) >= 24 and checked >= 22 * len(protos), (len(kinds), checked)  # 24 (preset, format), 17 protocols
+    assert 0 < conflicts < checked / 2, conflicts  # onet-like protocols need a metric GT frame no preset gives
+
+
+# --- the frame check (item 9): in the record and in the tables ----------------------------------------
+def test_frame_check_flags_a_prediction_in_another_unit_in_records_and_tables(tmp_path):
+    """The oracle at 4x the GT's size under onet (prediction in the GT frame): its record's frame check says
+    implausible (every extent ratio 4) and the protocol's table notes count it; the plain oracle passes. A
+    metric GT-frame prediction under a gt_only protocol (syncdreamer_gso30) gets the GT's normalisation."""
+    from svrbench.bench.eval.geometry import frame_check
+    from svrbench.bench.harness.config import load_config
+    from svrbench.bench.harness.executors import InlineExecutor
+    from svrbench.bench.harness.runner import Runner
+    from svrbench.reports.run import load_run
+    from svrbench.reports.tables import build_table
+
+    m = _gso_raw()
+    (tmp_path / "ds").mkdir()
+    m.export(tmp_path / "ds" / "thing.ply")
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(f'[run]\nout = "{tmp_path / "run"}"\nseed = 0\nworkers = 1\n'
+                   f'[dataset]\nname = "folder"\npath = "{tmp_path / "ds"}"\n'
+                   '[[methods]]\nid = "oracle"\n[[methods]]\nid = "oracle"\nlabel = "big"\noptions = { scale = 4.0 }\n'
+                   '[protocols]\nnames = ["onet", "syncdreamer_gso30"]\n')
+    Runner(load_config(cfg), executor=InlineExecutor(), progress=False).run()
+    rec = {lab: json.loads((tmp_path / "run" / "records" / lab / "onet" / "thing" / "record.json").read_text())
+           for lab in ("oracle", "big")}
+    assert rec["oracle"]["notes"]["frame_check"] == {"extent_ratio": [1.0, 1.0, 1.0], "centroid_offset": 0.0,
+                                                     "plausible": True}
+    fc = rec["big"]["notes"]["frame_check"]
+    assert fc["plausible"] is False and fc["extent_ratio"] == pytest.approx([4.0] * 3, rel=1e-3)
+    sd = json.loads((tmp_path / "run" / "records" / "oracle" / "syncdreamer_gso30" / "thing" / "record.json").read_text())
+    assert sd["metrics"]["chamfer_l1"] <= 1e-6 and sd["metrics"]["volume_iou"] == 1.0 and "pred_conversion" in sd["notes"]
+    t = build_table(load_run(tmp_path / "run"), ["onet"])
+    notes = " ".join(t.notes)
+    assert "onet / big: FRAME CHECK: 1 of 1" in notes and "onet / oracle: FRAME CHECK" not in notes
+    # the rule itself on arrays: a unit offset of half the GT's size is implausible, a 10% scale is not
+    g = np.random.default_rng(0).random((100, 3))
+    assert frame_check(g * 1.1, g)["plausible"] and not frame_check(g + [0.5, 0, 0], g)["plausible"]

@@ -135,7 +135,15 @@ def test_one2345_oracle_end_to_end_and_the_cost_of_a_wrong_elevation(chair, tmp_
         f[name] = evaluate_meshes(load_mesh(rec.mesh_path), gt, proto).metrics["fscore"]["0.05"]
         if name == "estimate":
             assert abs(rec.meta["elevation"]["estimate_deg"] - it.camera.elevation) <= 1.0
-            assert rec.meta["source_views"] == 32 and rec.camera.azimuth == 0.0 and rec.camera.radius == 1.2
+            assert rec.meta["source_views"] == 32 and rec.meta["placement"] == "gt"
+            assert rec.camera.azimuth == it.camera.azimuth and rec.camera.radius == it.camera.radius
+            # the scored mesh is in the GT's frame (issue 23, finding 6): natively, under onet, it lies on the
+            # GT (a visual hull is a superset, so completeness is near 0 and accuracy small) and passes the
+            # frame check; its own-frame copy is One-2-3-45's (radius 1.2): off by the radius ratio
+            nat = evaluate_meshes(load_mesh(rec.mesh_path), gt, load_protocol("onet").with_overrides(samples=5000))
+            assert nat.notes["frame_check"]["plausible"] and nat.metrics["chamfer_l1"] < 0.03, nat.metrics
+            own = evaluate_meshes(load_mesh(rec.meta["own_frame_mesh"]), gt, load_protocol("onet").with_overrides(samples=5000))
+            assert not own.notes["frame_check"]["plausible"] and own.metrics["chamfer_l1"] > 3 * nat.metrics["chamfer_l1"]
     assert f["estimate"] >= 95.0
     assert f["off30"] < f["estimate"] - 20.0
 
