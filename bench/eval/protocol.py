@@ -14,7 +14,7 @@ from typing import Any, Mapping
 from svrbench.bench.core.errors import InputError
 from svrbench.bench.core.jsonio import digest, read_toml
 from svrbench.bench.eval.align import AlignSettings
-from svrbench.bench.eval.catalogue import GEOMETRY_METRICS, IMAGE_METRICS, expand_metric_names
+from svrbench.bench.eval.catalogue import GEOMETRY_METRICS, HEALTH_METRICS, IMAGE_METRICS, expand_metric_names
 from svrbench.bench.eval.normalize import CENTERS, SCALES
 
 PROTOCOL_DIR = Path(__file__).with_name("protocols")
@@ -88,6 +88,9 @@ class ImageSpec:
     clip_mode: str = "reference"  # "reference": each view vs the reference image; "paired": view i vs GT view i
     ssim: str = "skimage"  # "skimage": 7x7 uniform window; "gaussian": torchmetrics default (11x11, sigma 1.5)
     resize: str = "bicubic"  # filter of the psnr_size / lpips_size resizes: "area" (cv2.INTER_AREA) or "bicubic"
+
+
+EXTRA_TABLES = ("visibility", "health", "normal_maps")  # --metrics words that turn on a protocol table
 
 
 @dataclass(frozen=True)
@@ -187,8 +190,17 @@ class Protocol:
             if samples < 1:
                 raise InputError("--samples", f"must be >= 1, got {samples}")
             p = replace(p, sampling=replace(p.sampling, n=int(samples)))
-        if metrics is not None:
-            p = replace(p, metrics=replace(p.metrics, names=expand_metric_names(metrics, "--metrics")))
+        if metrics is not None:  # the names replace the protocol's metrics; visibility / health / normal_maps its tables
+            words = [str(m).strip().lower() for m in metrics]
+            tables = {w for w in words if w in EXTRA_TABLES}
+            rest = [w for w in words if w not in EXTRA_TABLES]
+            names = expand_metric_names(rest, "--metrics") if rest or not tables else ()
+            if "visibility" in tables and not any(n != "volume_iou" for n in names):
+                raise InputError("--metrics", "visibility splits distance metrics: name one too (e.g. chamfer,fscore)")
+            p = replace(p, metrics=replace(p.metrics, names=names),
+                        visibility=(p.visibility or VisibilitySpec()) if "visibility" in tables else None,
+                        health=(p.health or HealthSpec(metrics=HEALTH_METRICS)) if "health" in tables else None,
+                        normal_maps=(p.normal_maps or NormalMapSpec()) if "normal_maps" in tables else None)
         if thresholds is not None:
             if not thresholds or any(not (t > 0 and t != float("inf")) for t in thresholds):
                 raise InputError("--fscore-thresholds", "thresholds must be positive numbers")

@@ -99,3 +99,24 @@ def test_marks_from_stored_records(tmp_path: Path):
     j = next(j for j, c in enumerate(t.columns) if c.metric == "chamfer_l1")
     assert marks == {("bad", j): True, ("bad", next(j for j, c in enumerate(t.columns) if c.metric == "fscore@0.05")): True}
     assert cd.stability["holds"]["bad"] == 1.0 and cd.stability["observed"]["bad"] == 3
+
+
+def test_report_section_and_csv(tmp_path: Path):
+    import csv
+
+    from svrbench.reports.pages import build_site
+
+    run_dir = tmp_path / "run"
+    for k in range(8):
+        _rec("good", f"i{k}", 0.01 + 0.001 * k).save(run_dir)
+        _rec("bad", f"i{k}", 0.05 + 0.001 * k).save(run_dir)
+    out = tmp_path / "site"
+    build_site(load_run(run_dir), out, renders=False, viewer=False, figures=False)
+    html = (out / "index.html").read_text()
+    assert "Paired differences and rank stability (2 column(s))" in html
+    assert html.count(" *</td>") == 2  # bad's CD-L1 and F cells: worse than good on all 8 items (p = 2/256)
+    rows = list(csv.reader((out / "paired.csv").open()))
+    assert rows[0][:4] == ["protocol", "metric", "a", "b"] and len(rows) == 3
+    cd = next(r for r in rows if r[1] == "chamfer_l1")
+    assert (cd[2], cd[3], cd[4]) == ("bad", "good", "8") and float(cd[5]) == pytest.approx(0.04)
+    assert float(cd[8]) == pytest.approx(2 / 256) and cd[10] == "true"
