@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+from pathlib import PurePath
 from typing import Protocol, runtime_checkable
 
 from svrbench.bench.core.errors import InputError
@@ -53,7 +54,37 @@ def load_dataset(name: str, **options) -> Dataset:
                and p.name not in options]
     if missing:
         raise InputError(f"dataset {name}", f"missing option(s): {', '.join(missing)}")
-    return cls(**options)
+    for k, v in options.items():
+        _check_type(name, k, v, params[k].annotation)
+    try:
+        return cls(**options)
+    except (TypeError, ValueError, AttributeError) as e:  # a loader's own check on a value's type or range
+        if isinstance(e, InputError):
+            raise
+        raise InputError(f"dataset {name}", f"bad option value ({type(e).__name__}: {e})") from None
+
+
+#: annotation word -> the Python types a TOML value of it may have
+_ANNOTATED = {"str": (str,), "Path": (str, PurePath), "int": (int,), "float": (int, float), "bool": (bool,),
+              "list": (list, tuple), "tuple": (list, tuple), "None": (type(None),), "Mapping": (dict,), "dict": (dict,)}
+
+
+def _check_type(name: str, key: str, value, annotation) -> None:
+    """InputError naming ``key`` when ``value``'s type is none of those its loader's annotation names
+    (a string where a list is meant, a table where a number is)."""
+    import re
+
+    text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", "")
+    while "[" in text:  # the outer types only: "list[str] | None" -> "list | None"
+        text = re.sub(r"\[[^\[\]]*\]", "", text)
+    words = set(re.findall(r"[A-Za-z]+", text))
+    allowed = tuple(t for w in words & set(_ANNOTATED) for t in _ANNOTATED[w])
+    if not allowed:
+        return
+    if isinstance(value, bool) and bool not in allowed:  # True is an int to Python, not to a config
+        allowed = ()
+    if not isinstance(value, allowed):
+        raise InputError(f"dataset {name}: options.{key}", f"must be {annotation}, got {type(value).__name__} {value!r}")
 
 
 __all__ = ["Dataset", "DATASETS", "dataset_class", "load_dataset"]

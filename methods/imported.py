@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from svrbench.bench.core.errors import InputError, MethodFailed
+from svrbench.bench.core.paths import safe_name
 
 INDEX_SCHEMA = 1
 
@@ -71,6 +72,10 @@ def import_outputs(method: str, src: str | Path, out: str | Path, manifest: str 
         raise InputError(src, "the import folder does not exist or is not a folder")
     if fmt is not None:
         preset.frame(fmt)  # a format without a declared frame is refused up front
+    glob = str(preset.output_glob)
+    if not glob or glob.startswith(("/", "~")) or ".." in Path(glob).parts:
+        raise InputError(f"{preset.path}: output.glob", f"{glob!r} must match inside each item folder "
+                                                        "(relative, no '..')")
     mapping = read_manifest(manifest) if manifest else {d.name: d.name for d in sorted(src.iterdir()) if d.is_dir()}
     if not mapping:
         raise InputError(src, "no item folders found (one folder per item, or give --manifest)")
@@ -84,12 +89,20 @@ def import_outputs(method: str, src: str | Path, out: str | Path, manifest: str 
         if not d.is_dir():
             missing[iid] = f"folder {d} does not exist"
             continue
-        matches = sorted(m for m in d.glob(preset.output_glob) if m.is_file())
+        found_all = sorted(m for m in d.glob(glob) if m.is_file() or m.is_symlink())
+        outside = [m for m in found_all if not _inside(m, d)]
+        matches = [m for m in found_all if m not in outside and m.is_file()]
         if not matches:
-            missing[iid] = f"nothing in {d} matches the preset's output glob {preset.output_glob!r}"
+            missing[iid] = (f"{outside[0]} links outside its folder {d}; not read" if outside else
+                            f"nothing in {d} matches the preset's output glob {glob!r}")
             continue
         found = _pick(matches, preset, fmt)
-        mesh, f, pinfo = scoreable_output(preset, found, dest / "scored" / _safe(iid), points, min_opacity)
+        try:  # one unreadable output is that item's problem, not the import's
+            mesh, f, pinfo = scoreable_output(preset, found, dest / "scored" / safe_name(iid), points, min_opacity)
+        except Exception as e:  # noqa: BLE001  (a reader's own error types: one line per item)
+            why = e.problem if isinstance(e, InputError) else f"{type(e).__name__}: {e}"
+            missing[iid] = " ".join(f"{found}: cannot be scored ({why})".split())
+            continue
         items[iid] = {"output": str(found), "mesh": str(mesh), "format": f, "point_output": pinfo}
     index = {"schema": INDEX_SCHEMA, "preset": preset.id, "preset_file": preset.path, "commit": preset.commit,
              "source": str(src), "manifest": str(manifest) if manifest else None, "points": points,
@@ -98,10 +111,12 @@ def import_outputs(method: str, src: str | Path, out: str | Path, manifest: str 
     return index
 
 
-def _safe(item_id: str) -> str:
-    from urllib.parse import quote
-
-    return quote(item_id, safe="") or "_"
+def _inside(path: Path, folder: Path) -> bool:
+    """``path`` (links followed) lies in ``folder``."""
+    try:
+        return path.resolve().is_relative_to(folder.resolve())
+    except (OSError, RuntimeError):
+        return False
 
 
 class ImportedMethod:
@@ -130,7 +145,7 @@ class ImportedMethod:
 
         p = self.preset
         return MethodInfo(id="imported", version=f"{p.id}@{p.commit[:12]} imported", needs=("camera",),
-                          output_frame=p.frame().spec(), resources={"gpu": 0}, placement=p.frame().placement,
+                          output_frame=p.frame().spec(), resources={"gpu": 0},
                           description=f"{p.name} outputs imported from {self.index.get('source')}")
 
     def reconstruct(self, view, workdir, context=None):
@@ -147,7 +162,6 @@ class ImportedMethod:
         az = view.camera.azimuth if getattr(view, "camera", None) is not None else None
         meta = {"preset": self.preset.id, "commit": self.preset.commit, "output": entry["output"],
                 "format": entry["format"], "index": str(self.path),
-                "placement": fr.placement,
                 "frame": {"status": fr.status, "view_aligned": fr.view_aligned,
                           "input_azimuth_applied_deg": az if fr.view_aligned else None}}
         if entry.get("point_output"):

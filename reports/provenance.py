@@ -40,19 +40,28 @@ def _text(v, nested: bool = False) -> str:
     return "null" if v is None else str(v)
 
 
-def _protocol_files(recorded: dict) -> list[dict]:
+def _protocol_files(recorded: dict, files: dict | None = None) -> list[dict]:
+    """One row per recorded protocol: its file (as run.json recorded it, else the preset of that name),
+    recorded and current version, whether the file changed since the run."""
+    from svrbench.bench.core.jsonio import file_sha256
     from svrbench.bench.eval.protocol import PROTOCOL_DIR, load_protocol
 
     out = []
     for name, version in sorted(recorded.items()):
-        entry = {"name": str(name), "recorded_version": _text(version), "file": "", "current_version": "", "note": ""}
+        entry = {"name": str(name), "recorded_version": _text(version), "file": "", "current_version": "", "note": "",
+                 "approximate": ""}
+        known = (files or {}).get(name) if isinstance((files or {}).get(name), dict) else None
         try:
-            p = load_protocol(name)
-            src = Path(str(p.source))
+            p = load_protocol(str(known["file"]) if known else name)
+            src = Path(str(known["file"])) if known else Path(str(p.source))
             entry["file"] = str(src if src.is_absolute() else PROTOCOL_DIR / src)
+            notes = []
+            if known and known.get("sha256") and file_sha256(entry["file"]) != known["sha256"]:
+                notes.append("file changed since the run (sha256 differs)")
             entry["current_version"] = str(p.version)
             if str(p.version) != str(version):
-                entry["note"] = "preset changed since the run: a re-run recomputes these records"
+                notes.append("protocol changed since the run: a re-run recomputes these records")
+            entry["note"] = "; ".join(notes)
             entry["approximate"] = "approximate" if p.approximate else "exact"
         except (SvrbenchError, OSError, ValueError) as e:
             entry["note"] = f"preset not found now: {e}"
@@ -78,7 +87,7 @@ def build_provenance(run) -> Provenance:
                   ("finished", "yes" if info.finished else "no (interrupted or running: records may be missing)"),
                   ("machine", _text(dict(info.machine or {}))), ("summary", _text(dict(info.summary or {})))]
         config_text = json.dumps(info.config, indent=1, sort_keys=True, default=str)
-        protocols = _protocol_files(dict(info.protocols))
+        protocols = _protocol_files(dict(info.protocols), dict(getattr(info, "protocol_files", None) or {}))
         packages = [(str(k), _text(v)) for k, v in sorted(dict(info.packages or {}).items())]
     reasons: Counter = Counter()
     for r in run.records:

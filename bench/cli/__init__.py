@@ -1,7 +1,10 @@
 """The ``svrbench`` command. Each subcommand lives in its own module, imported only when used.
 
-A subcommand module defines ``add_arguments(parser)`` and ``run(args) -> int``. Bad input
-(:class:`~svrbench.bench.core.errors.InputError`) exits with status 2 and one line on stderr.
+A subcommand module defines ``add_arguments(parser)`` and ``run(args) -> int``. Every command runs inside
+:func:`~svrbench.bench.cli._guard.one_line_errors` (an OSError names its file) and one handler: bad input
+(:class:`~svrbench.bench.core.errors.InputError`, input nested too deeply) exits with status 2, any other
+error svrbench raises on purpose (:class:`~svrbench.bench.core.errors.SvrbenchError`: a method that failed,
+weights that are absent) with status 1, each with one line on stderr (control characters escaped).
 """
 
 from __future__ import annotations
@@ -57,11 +60,21 @@ def main(argv: list[str] | None = None) -> int:
     if module is None:
         parser.print_help()
         return 0 if args.command is None else 2
+    from svrbench.bench.cli._guard import one_line, one_line_errors
+    from svrbench.bench.core.errors import SvrbenchError
+
     try:
-        return int(module.run(args) or 0)
+        with one_line_errors():
+            return int(module.run(args) or 0)
     except InputError as e:
-        print(f"svrbench {args.command}: {e}", file=sys.stderr)
+        print(f"svrbench {args.command}: {one_line(e)}", file=sys.stderr)
         return 2
+    except RecursionError:
+        print(f"svrbench {args.command}: input nested too deeply to read", file=sys.stderr)
+        return 2
+    except SvrbenchError as e:
+        print(f"svrbench {args.command}: {type(e).__name__}: {one_line(e)}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

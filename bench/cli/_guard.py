@@ -8,7 +8,7 @@ from __future__ import annotations
 import warnings
 from contextlib import contextmanager
 
-from svrbench.bench.core.errors import InputError
+from svrbench.bench.core.errors import InputError, one_line  # noqa: F401  (one_line: the CLI's line rule)
 
 #: ``--samples`` bound (surface samples per mesh): 10^7 points are ~0.5 GB of float64 work arrays.
 MAX_SAMPLES = 10_000_000

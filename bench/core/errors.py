@@ -20,16 +20,20 @@ class SvrbenchError(Exception):
     """Root of every error svrbench raises on purpose."""
 
 
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
+def one_line(text: object) -> str:
+    """``text`` as one printable line: whitespace runs (newlines included) become one space, other control
+    characters (the ESC of a terminal sequence, NUL) are written as ``\\xNN``."""
+    flat = " ".join(str(text).split())
+    return flat if flat.isprintable() else "".join(c if c.isprintable() else f"\\x{ord(c):02x}" for c in flat)
+
 
 
 class InputError(SvrbenchError, ValueError):
     """Bad user input. ``str(err)`` is ``"<where>: <problem>"``, fit for one stderr line."""
 
     def __init__(self, where: object, problem: str):
-        self.where = _one_line(where)
-        self.problem = _one_line(problem)
+        self.where = one_line(where)
+        self.problem = one_line(problem)
         super().__init__(f"{self.where}: {self.problem}")
 
 

@@ -193,6 +193,8 @@ def parse_config(data: Mapping[str, Any], source: str, base_dir: Path) -> RunCon
         if k in ds:
             _in_range(ds[k], f"dataset.{k}", f"{w}: dataset.{k}")
     path = ds.get("path")
+    if path is not None:
+        path = str(Path(path).expanduser())  # the README's "~/.objaverse/..." as a shell would read it
     if path is not None and not Path(path).is_absolute():
         cand = base_dir / path
         path = str(cand if cand.exists() else Path(path).resolve())

@@ -244,7 +244,8 @@ class ReconstructionInfo(_SchemaFile):
 @dataclass(frozen=True)
 class RunInfo(_SchemaFile):
     """``run.json``: the config (raw and its path and hash), the dataset (name, version, items,
-    attribution), method labels, protocols with their versions, the summary (planned, cached,
+    attribution), method labels, protocols with their versions and the file and sha256 each was loaded
+    from (``protocol_files``), the summary (planned, cached,
     status counts, stage seconds, wall seconds), start/end times, seed, provenance and packages."""
 
     SCHEMA = 1
@@ -258,6 +259,7 @@ class RunInfo(_SchemaFile):
     protocols: Mapping[str, int]
     summary: Mapping[str, Any]
     seed: int = 0
+    protocol_files: Mapping[str, Any] = field(default_factory=dict)  # name -> {"file", "sha256"} as loaded
     started: str | None = None
     ended: str | None = None
     svrbench: Mapping[str, Any] = field(default_factory=lambda: provenance()["svrbench"])

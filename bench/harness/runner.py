@@ -83,8 +83,9 @@ class Runner:
         self.dataset = ds.load()
         items = list(self.dataset.items())
         self.items = items[: ds.limit] if ds.limit else items
+        _refuse_duplicate_ids(self.items, ds.name)
         self.dataset_s = time.perf_counter() - t
-        self.protocols = {p.name: p for p in map(load_protocol, config.protocols)}  # names or .toml paths
+        self.protocols, self.protocol_files = _load_protocols(config.protocols)  # names or .toml paths
         self.protocol_hash = {n: p.fingerprint() for n, p in self.protocols.items()}
         self.started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         # the driver's svrbench version, commit and machine, in every record of the run (a worker is given it)
@@ -316,7 +317,7 @@ class Runner:
                 dataset={"name": self.dataset.name, "version": str(self.dataset.version), "items": len(self.items),
                          "attribution": self.dataset.attribution},
                 methods=tuple(m.label for m in self.cfg.methods),
-                protocols={n: p.version for n, p in self.protocols.items()},
+                protocols={n: p.version for n, p in self.protocols.items()}, protocol_files=self.protocol_files,
                 summary={"planned": summary.planned, "cached": summary.cached, "counts": summary.counts,
                          "stage_s": summary.stage_s, "wall_s": summary.wall_s,
                          **({"unwritten": summary.unwritten} if summary.unwritten else {})},
@@ -354,6 +355,37 @@ def _portable(cfg: RunConfig) -> RunConfig:
 
 
 _WORKER_RUNNER: "Runner | None" = None
+
+
+def _load_protocols(specs) -> tuple[dict, dict]:
+    """name -> Protocol and name -> {"file", "sha256"} for the config's protocol names / .toml paths;
+    InputError when two load under one name (a file named like a preset would silently replace it)."""
+    from svrbench.bench.eval.protocol import PROTOCOL_DIR, load_protocol, protocol_names
+
+    protocols, files = {}, {}
+    for spec in specs:
+        p = load_protocol(spec)
+        path = Path(spec).expanduser().resolve() if str(spec).endswith(".toml") else PROTOCOL_DIR / f"{spec}.toml"
+        if p.name in protocol_names() and path != (PROTOCOL_DIR / f"{p.name}.toml").resolve():
+            raise InputError(spec, f"names itself {p.name!r}, a preset's name: its records would pass for the "
+                                   "preset's; give the file's protocol its own name")
+        if p.name in protocols:
+            raise InputError("protocols.names", f"{files[p.name]['file']} and {path} both define protocol "
+                                                f"{p.name!r}; give each protocol a unique name")
+        protocols[p.name], files[p.name] = p, {"file": str(path), "sha256": file_sha256(path)}
+    return protocols, files
+
+
+def _refuse_duplicate_ids(items, dataset: str) -> None:
+    """InputError naming the item ids the dataset lists more than once (their records would overwrite
+    each other)."""
+    from collections import Counter
+
+    twice = sorted(i for i, n in Counter(it.id for it in items).items() if n > 1)
+    if twice:
+        raise InputError(f"dataset {dataset}", f"{len(twice)} item ids appear more than once: "
+                                               f"{', '.join(map(repr, twice[:10]))}{' ...' if len(twice) > 10 else ''}; "
+                                               "ids must be unique (select a subset or fix the index)")
 
 
 def _output_intact(info: ReconstructionInfo) -> bool:

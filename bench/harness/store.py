@@ -51,7 +51,7 @@ def parse_out(value: str | Path, where: str = "run.out") -> Path | str:
     (``file://`` made absolute, no trailing ``/``); InputError naming ``where`` for a URL fsspec cannot
     open (fsspec or the scheme's package missing, unknown scheme, no folder, ``.``/``..`` components)."""
     if not is_url(value):
-        return Path(value)
+        return Path(value).expanduser()  # "~/runs/x" as a shell would read it
     url = str(value)
     if any(ord(c) < 32 or ord(c) == 127 for c in url):
         raise InputError(where, f"the URL {url!r} has control characters")

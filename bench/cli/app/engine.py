@@ -137,6 +137,16 @@ def _trace(name: str, vertices, faces, colour: str, opacity: float) -> dict:
             "opacity": opacity, "flatshading": True, "showlegend": True, "hoverinfo": "name"}
 
 
+def _metric_json(v):
+    """A metric for the page: ``"null"`` (the reason is under ``skipped``), ``"nan"`` / ``"inf"`` as text
+    (JSON has no such numbers), else the number."""
+    if v is None:
+        return "null"
+    if isinstance(v, float) and not np.isfinite(v):
+        return "nan" if np.isnan(v) else ("inf" if v > 0 else "-inf")
+    return v
+
+
 def _job(task: dict) -> dict:
     """The job's method and scoring, in the child process: ``task`` holds the View, the item (or None),
     the MethodSpec, the protocol (preset name or path, or None) and the work folder."""
@@ -173,7 +183,7 @@ def _job(task: dict) -> dict:
         res = evaluate_cell(pred, gt, proto)
         transform = np.asarray(res.placement.pred_to_gt, float)  # the scored placement, not recomputed
         flat = flatten_metrics(res.metrics)
-        result.update(protocol=proto.name, metrics={k: ("null" if v is None else v) for k, v in flat.items()},
+        result.update(protocol=proto.name, metrics={k: _metric_json(v) for k, v in flat.items()},
                       skipped={k: str(v) for k, v in res.skipped.items() if k in res.metrics or k in flat})
         traces.append(_trace("ground truth", gt.vertices, gt.faces, "#999999", 0.35))
     from svrbench.reports.meshes import apply
