@@ -6,7 +6,15 @@ PIP := $(PY) -m pip
 # chromium + its driver for the browser tests of the report and the app.
 APT_PACKAGES := libllvm19 libosmesa6 libusb-1.0-0 libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 chromium chromium-driver
 
+# `make test` and `make bench` set up first when $(STAMP) is missing or older than pyproject.toml or this
+# Makefile (a fresh clone, a changed dependency); `make setup` always runs and renews the stamp.
+STAMP := $(VENV)/.svrbench-setup
+
 .PHONY: setup test bench bench-metta clean train-base
+
+$(STAMP): pyproject.toml Makefile
+	@echo "$(STAMP) is missing or older than pyproject.toml / Makefile: running make setup first"
+	@$(MAKE) --no-print-directory setup
 
 setup:
 	@if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
@@ -19,12 +27,13 @@ setup:
 	# pyrender pins PyOpenGL 3.1.0, whose OSMesa import fails; 3.1.10 works (pip check will complain).
 	$(PIP) install -q PyOpenGL==3.1.10
 	$(PY) -c "import svrbench.bench, svrbench.metrics, svrbench.methods, svrbench.datasets, svrbench.reports"
+	@touch $(STAMP)
 
-test:
+test: $(STAMP)
 	$(PY) -m pytest
 
 # The default set x 4 methods x 3 protocols, then MeTTA on a stated 1-item subset, then the reports.
-bench:
+bench: $(STAMP)
 	$(VENV)/bin/svrbench run bench/configs/default.toml
 	$(VENV)/bin/svrbench table runs/default
 	$(VENV)/bin/svrbench run bench/configs/bench_metta.toml

@@ -4,7 +4,12 @@ The prediction is rendered after alignment, in the GT's frame (``pred_to_gt``), 
 the GT: the rig's cameras placed for the GT's normalisation (e.g. One-2-3-45: bbox centred, longest side
 0.8; ``render.rigs.rig_cameras``), so the same pixel means the same place. On the ``reference`` rig the GT image is the dataset's reference
 view (the method's input). GT renders are cached per item under ``<run>/cache/gt_renders``.
-PSNR of identical images is inf per view; rig means cap it at ``PSNR_CAP_DB`` (stated in notes).
+Noise floor: on the novel-view rigs GT and prediction are rendered by the same batched calls with the same
+sampler seeds (``RIG_SEED``), so identical geometry gives identical pixels; on the reference rig, when the
+item declares how its reference image was rendered (``meta["reference_render"]``: the synthetic set's 64 spp,
+seed 0, 8-bit PNG), the prediction is rendered and stored the same way, so the GT itself reproduces it.
+Built scenes are kept per process (``_scene``), so the rigs and image protocols of one mesh share one.
+PSNR of identical images is inf per view; every rig's value caps it at ``PSNR_CAP_DB`` (stated in notes).
 Masks (``mask_iou``, the region of ``psnr_masked``) are pixel-centre masks, the convention of the
 rasteriser and of dataset masks: the renderer's noise-free ``mask`` pass, not thresholded coverage.
 Every RGBA image (the renders' straight colour + coverage alpha, the dataset's RGBA reference file) goes
@@ -14,6 +19,7 @@ through one rule, :func:`_prepare` (``bench.core.color.composite``): GT and pred
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +29,28 @@ from svrbench.bench.core.paths import safe_name
 from svrbench.bench.eval.protocol import ImageSpec, Protocol
 
 BACKGROUNDS = {"white": (1.0, 1.0, 1.0), "black": (0.0, 0.0, 0.0)}
+RIG_SEED = 0  # sampler seed of every rig render (GT and prediction alike): identical geometry, identical pixels
+
+
+def _reference_render(item, spec: ImageSpec) -> tuple[int | None, int, bool]:
+    """(spp, sampler seed, stored as 8-bit) of the prediction's reference-view render: those the dataset's
+    reference image was made with when the item declares them (``item.meta["reference_render"]``: ``spp``,
+    ``seed``, ``png8``), so that a perfect prediction reproduces the reference's pixels; else the protocol's."""
+    ref = (getattr(item, "meta", None) or {}).get("reference_render") or {}
+    if getattr(item, "image_path", None) and ref.get("spp"):
+        return int(ref["spp"]), int(ref.get("seed", 0)), bool(ref.get("png8", False))
+    return spec.spp or None, RIG_SEED, False
+
+
+def _stored_8bit(r):
+    """A render's straight sRGB colour and coverage alpha through the 8-bit rule the reference file was
+    stored with (``bench.core.color.to_uint8``), as floats."""
+    from dataclasses import replace
+
+    from svrbench.bench.core.color import to_uint8
+
+    return replace(r, rgb_srgb=to_uint8(r.rgb_srgb).astype(np.float32) / 255.0,
+                   alpha=to_uint8(r.alpha).astype(np.float32) / 255.0)
 
 
 @dataclass(frozen=True)
@@ -34,12 +62,31 @@ class ImageEval:
     per_view: dict = field(default_factory=dict)  # rig -> metric -> [values]
 
 
-def _scene(path: str, frame: str, m: np.ndarray):
+_SCENES: "OrderedDict[tuple, object]" = OrderedDict()
+MAX_SCENES = 4  # built render scenes kept per process: a mesh's scene serves every rig and image protocol
+
+
+def _scene(path: str, frame: str, m: np.ndarray | None = None):
+    """The render scene of the mesh file ``path`` moved by ``m`` (4x4, None: as loaded), built once per
+    process for (file, size, mtime, frame, m) and kept for the last ``MAX_SCENES``: the protocols and rigs
+    of one prediction, and a GT across its methods, share one scene."""
     from svrbench.bench.core.similarity import Similarity
     from svrbench.bench.render.mitsuba import RenderScene, read_parts, transformed_parts
 
-    parts, notes = read_parts(path, frame)
-    return RenderScene(transformed_parts(parts, Similarity.from_matrix(m)), notes, where=str(path))
+    st = Path(path).stat()
+    key = (str(path), st.st_size, st.st_mtime_ns, frame, None if m is None else np.asarray(m, np.float64).tobytes())
+    scene = _SCENES.get(key)
+    if scene is None:
+        if m is None:
+            scene = RenderScene.from_file(path, frame)
+        else:
+            parts, notes = read_parts(path, frame)
+            scene = RenderScene(transformed_parts(parts, Similarity.from_matrix(m)), notes, where=str(path))
+        _SCENES[key] = scene
+        while len(_SCENES) > MAX_SCENES:
+            _SCENES.popitem(last=False)
+    _SCENES.move_to_end(key)
+    return scene
 
 
 def _prepare(rgb: np.ndarray, alpha: np.ndarray, spec: ImageSpec) -> np.ndarray:
@@ -88,11 +135,8 @@ def _gt_views(item, rig, cams, spec, reference_view, gt_scene, cache: Path | Non
                 return got
         except Exception:  # truncated or foreign (BadZipFile, EOFError, KeyError, ...): a miss, rewritten below
             pass
-    scene = gt_scene()
-    out = []
-    for c in cams:
-        r = scene.render(c, spp=spec.spp or None, outputs=_outputs(need_rgb))
-        out.append((_prepare(r.rgb_srgb, r.alpha, spec) if need_rgb else None, r.mask))
+    out = [(_prepare(r.rgb_srgb, r.alpha, spec) if need_rgb else None, r.mask)
+           for r in gt_scene().render_views(cams, spp=spec.spp or None, outputs=_outputs(need_rgb), seed=RIG_SEED)]
     if key is not None:
         import tempfile
 
@@ -120,13 +164,12 @@ def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, p
     from svrbench.metrics import image as IM
 
     from svrbench.bench.render.rigs import rig_cameras
-    from svrbench.bench.render.mitsuba import RenderScene
 
     spec = protocol.image
     t0 = time.perf_counter()
     if gt_bounds is None:
         gt_bounds = load_mesh(item.gt_path, item.gt_frame).bounds()
-    gt_scene = cache(lambda: RenderScene.from_file(item.gt_path, item.gt_frame))
+    gt_scene = cache(lambda: _scene(item.gt_path, item.gt_frame))
     pred_scene = cache(lambda: _scene(pred_path, pred_frame, pred_to_gt))
     metrics: dict = {m: {} for m in plan.image}
     skipped, notes, per_view = {}, {}, {}
@@ -148,8 +191,14 @@ def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, p
         notes["render_variant"] = scene.variant
         vals: dict = {m: [] for m in wanted}
         preds = []
-        for cam, (g_rgb, gm) in zip(cams, gts):
-            r = scene.render(cam, spp=spec.spp or None, outputs=_outputs(need_rgb))
+        if rig == "reference":
+            spp, rseed, stored = _reference_render(item, spec)
+            renders = scene.render_views(cams, spp=spp, outputs=_outputs(need_rgb), seed=rseed)
+            if stored:
+                renders = [_stored_8bit(r) for r in renders]
+        else:
+            renders = scene.render_views(cams, spp=spec.spp or None, outputs=_outputs(need_rgb), seed=RIG_SEED)
+        for cam, (g_rgb, gm), r in zip(cams, gts, renders):
             p_rgb = _prepare(r.rgb_srgb, r.alpha, spec) if need_rgb else None
             preds.append(p_rgb)
             pm = r.mask
@@ -190,7 +239,7 @@ def evaluate_images(pred_path: str, pred_frame: str, item, protocol: Protocol, p
                 capped = IM.cap_psnr(v)
                 if np.isinf(v).any():
                     notes[f"{m}@{rig}"] = f"{int(np.isinf(v).sum())} identical view(s): inf capped at {IM.PSNR_CAP_DB} dB in the mean"
-                metrics[m][rig] = float(np.mean(capped)) if len(v) > 1 else float(v[0])
+                metrics[m][rig] = float(np.mean(capped))
             elif m == "clip_min":
                 metrics[m][rig] = float(np.min(v))
             else:

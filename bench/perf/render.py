@@ -6,8 +6,14 @@
     n = 1, 2, 4, ..., 256, with the time per frame.
 (c) The dispatch guard (scene._keep_two_shape_instances) on vs off: the same 24 views in two fresh
     processes, time per view and the largest pixel difference between the two image sets.
+(d) ``--batch`` (results in results/render_batch.md): the 24-view rig one view per mitsuba call
+    (``render``) against all views in batched calls (``render_views``: a batch sensor), at 128 and 256 px,
+    8 and 32 spp, interleaved rounds, frames/s; the PSNR between the two image sets beside the PSNR
+    between two per-view renders with different seeds (the render noise); and the render cost of one
+    ``bench_images`` prediction as images.py renders it before (24 views + the reference at 8 spp, one call
+    each) and now (the 24 views batched, the reference at the reference's 64 spp).
 
-Run: .venv/bin/python bench/perf/render.py [--data ../shared/data] [--object ID] [--only-a] [--only-c]
+Run: .venv/bin/python bench/perf/render.py [--data ../shared/data] [--object ID] [--only-a] [--only-c] [--batch]
 """
 
 from __future__ import annotations
@@ -153,6 +159,8 @@ def main():
     spot = data / "classic" / "spot" / "spot.obj"
     stool = data / "furniture" / "painted_wooden_stool" / "painted_wooden_stool_1k.gltf"
     out(f"machine: {platform.machine()} {platform.processor() or ''}, python {platform.python_version()}")
+    if "--batch" in sys.argv:
+        return bench_batch_report(Path(synth.gt_path), a.object, synth.camera)
     if "--only-c" in sys.argv:
         bench_guard_report(Path(synth.gt_path), a.object)
         return write_results()
@@ -187,6 +195,69 @@ def bench_guard_report(mesh: Path, name: str) -> None:
     out(f"(c) dispatch guard, one2345_24 rig, 24 views 256^2 rgb+alpha 16 spp, synthetic {name}, medians of 3 processes each")
     out(f"    guard off: {1000 * g['off_s'] / 24:.1f} ms/view; on: {1000 * g['on_s'] / 24:.1f} ms/view; "
           f"ratio {g['ratio']:.2f}x; max |image difference| {g['max_abs_diff']:.3g}")
+
+
+def _median_rounds(fns: dict, rounds: int) -> dict:
+    """Median seconds of each callable over ``rounds`` interleaved rounds (A B A B ...)."""
+    import statistics
+
+    times: dict = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+def bench_batch_report(mesh: Path, name: str, ref_cam: Camera, rounds: int = 3) -> None:
+    import numpy as np
+
+    from svrbench.bench.render.mitsuba import BATCH_SAMPLES
+
+    global _LINES, RESULTS
+    _LINES, RESULTS = [], RESULTS.with_name("render_batch.md")
+    scene = RenderScene.from_file(mesh)
+    out(f"machine: {platform.machine()}, {__import__('os').cpu_count()} cores, shared with other jobs; variant {scene.variant}")
+    out(f"(d) one2345_24 rig (24 views), synthetic {name}, rgb+alpha, independent sampler; medians of {rounds} "
+        f"interleaved rounds; batch = render_views (BATCH_SAMPLES {BATCH_SAMPLES} samples a call)")
+    out("    size | spp | per-view frames/s | batched frames/s | speed-up | PSNR batched vs per-view | PSNR per-view seed 0 vs 1")
+
+    def img(r):
+        return composite(r.rgb_srgb, r.alpha)
+
+    for size in (128, 256):
+        cams = rig_cameras(scene, size)
+        for spp in (8, 32):
+            scene.render_views(cams, spp=spp)  # warm-up: kernels of both paths
+            scene.render(cams[0], spp=spp)
+            t = _median_rounds({"view": lambda: [scene.render(c, spp=spp) for c in cams],
+                                "batch": lambda: scene.render_views(cams, spp=spp)}, rounds)
+            per = [img(scene.render(c, spp=spp)) for c in cams]
+            per1 = [img(scene.render(c, spp=spp, seed=1)) for c in cams]
+            bat = [img(r) for r in scene.render_views(cams, spp=spp)]
+            p_new = np.mean([psnr(a, b) for a, b in zip(bat, per)])
+            p_noise = np.mean([psnr(a, b) for a, b in zip(per1, per)])
+            out(f"    {size:4d} | {spp:3d} | {24 / t['view']:17.1f} | {24 / t['batch']:16.1f} | {t['view'] / t['batch']:7.2f}x "
+                f"| {p_new:24.2f} | {p_noise:.2f}")
+    # one bench_images prediction, as images.py renders it
+    cams = rig_cameras(scene, 128)
+    ref = ref_cam.resized(256)
+
+    def before():
+        [scene.render(c, spp=8, outputs=("rgb", "alpha", "mask")) for c in cams]
+        scene.render(ref, spp=8, outputs=("rgb", "alpha", "mask"))
+
+    def after():
+        scene.render_views(cams, spp=8, outputs=("rgb", "alpha", "mask"))
+        scene.render_views([ref], spp=64, outputs=("rgb", "alpha", "mask"))
+
+    before(), after()
+    t = _median_rounds({"before": before, "after": after}, rounds)
+    out(f"(e) one bench_images prediction (24 views 128^2 8 spp + the 256^2 reference view, rgb+alpha+mask): before "
+        f"(one call a view, reference at 8 spp) {t['before']:.2f} s, now (views batched, reference at 64 spp) "
+        f"{t['after']:.2f} s: {t['before'] / t['after']:.2f}x")
+    write_results()
 
 
 if __name__ == "__main__":

@@ -3,7 +3,11 @@
 Frames: the mesh is read with trimesh (node transforms applied, bench.core.meshio.read_scene) and converted
 into the canonical frame (+Y up, +Z front) by bench/core/frames.py; cameras come only from bench/core/camera.py.
 Per view only the sensor's ``to_world`` is updated (through ``mi.traverse``), so the scene, its textures
-and, under ``llvm_ad_rgb``, the compiled kernels are reused.
+and, under ``llvm_ad_rgb``, the compiled kernels are reused. :meth:`RenderScene.render_views` renders many
+cameras in few mitsuba calls (a ``batch`` sensor: one film, the views side by side), each call at most
+``BATCH_SAMPLES`` samples, chunk k seeded ``seed + k``: the pixels depend only on the cameras, spp and seed,
+so a GT and a prediction of identical geometry render identically (bench/perf/render.py ``--batch``: within
+render noise of the one-call-a-view images, PSNR between the two = PSNR between two seeds).
 
 Outputs (:class:`RenderOutput`), all (H,W[,3]) float32, row 0 = top, column 0 = left:
 - ``rgb_linear``: linear radiance under the fixed lighting (lighting.py), emitters hidden (background 0),
@@ -52,6 +56,7 @@ DEFAULT_SPP = 32  # from bench/perf/render.py (b): ~36.5-37 dB vs 1024 spp at 25
 MAX_IMAGE_SIDE = 2048
 MAX_SPP = 65536
 RADIANCE_CLAMP = 64.0
+BATCH_SAMPLES = 1 << 22  # samples per mitsuba call in render_views (a 256^2 view at 64 spp); bench/perf/render.py
 _SAMPLER_DICTS = {"independent": {"type": "independent"}, "multijitter": {"type": "multijitter"},
                   "grid": {"type": "stratified", "jitter": False}}
 SAMPLERS = tuple(_SAMPLER_DICTS)
@@ -252,33 +257,98 @@ class RenderScene:
                                        f"box {np.round(lo, 4).tolist()}..{np.round(hi, 4).tolist()}; increase the "
                                        "radius or normalise the mesh")
 
-    def render(self, camera: Camera, spp: int | None = None, outputs=("rgb", "alpha"), seed: int = 0) -> RenderOutput:
-        """Render one view; ``outputs`` is a subset of OUTPUTS. Deterministic for a given ``seed``."""
-        outs = tuple(outputs)
+    def _check_request(self, outs: tuple, spp: int | None) -> int:
         bad = [o for o in outs if o not in OUTPUTS]
         if bad or not outs:
             raise InputError("outputs", f"unknown or empty outputs {bad or outs}; choose from {', '.join(OUTPUTS)}")
-        want_rgb, want_aov = "rgb" in outs, "depth" in outs or "normal" in outs
-        main_pass = want_rgb or want_aov or "alpha" in outs
         spp = DEFAULT_SPP if spp is None else int(spp)
         if not 1 <= spp <= MAX_SPP:
             raise InputError("spp", f"samples per pixel must be in 1..{MAX_SPP}, got {spp}")
-        if main_pass and self.sampler != "independent" and round(spp ** 0.5) ** 2 != spp:
+        if set(outs) - {"mask"} and self.sampler != "independent" and round(spp ** 0.5) ** 2 != spp:
             raise InputError("spp", f"the {self.sampler} sampler needs a square number of samples per pixel, got {spp}")
-        self.check_camera(camera)
-        w, h = int(camera.width), int(camera.height)
-        mask = None
-        if "mask" in outs:
-            integ, _ = self._integrator(False, False, 0)
-            img = self.mi.render(self.scene, sensor=self._sensor(camera, "grid"), integrator=integ, spp=1, seed=seed)
-            a = np.array(img, dtype=np.float32).reshape(h, w, -1)[..., 3]
-            mask = np.isfinite(a) & (a >= 0.5)
-        if not main_pass:
-            return RenderOutput(None, None, None, None, None, self.variant, 0, 1, "pixel-centre mask", mask)
-        spp_pass = 0  # mitsuba splits large renders into passes itself
-        integ, name = self._integrator(want_rgb, want_aov, spp_pass)
-        img = self.mi.render(self.scene, sensor=self._sensor(camera), integrator=integ, spp=spp, seed=seed)
-        a = np.array(img, dtype=np.float32).reshape(h, w, -1)
+        return spp
+
+    def _batch_sensor(self, cams: list[Camera], sampler: str | None = None):
+        """One mitsuba ``batch`` sensor over ``cams`` (equal sizes): a film ``len(cams)`` views wide, view i in
+        columns [i*W, (i+1)*W). Cached by (count, size, fovs, sampler); only the ``to_world`` s change."""
+        mi = self.mi
+        w, h = int(cams[0].width), int(cams[0].height)
+        fovs = tuple(float(c.fov_deg) for c in cams)
+        key = ("batch", len(cams), w, h, fovs, sampler or self.sampler)
+        film = {"type": "hdrfilm", "width": w, "height": h, "rfilter": {"type": "box"}, "pixel_format": "rgba"}
+        if key not in self._sensors:
+            d = {"type": "batch", "sampler": _SAMPLER_DICTS[key[5]], "film": {**film, "width": w * len(cams)}}
+            for i, f in enumerate(fovs):
+                # a distinct placeholder to_world each: load_dict shares equal dicts as one object
+                d[f"s{i:03d}"] = {"type": "perspective", "fov": f, "fov_axis": "y", "near_clip": self._clip[0],
+                                  "far_clip": self._clip[1], "film": film,
+                                  "to_world": mi.ScalarTransform4f().translate([float(i), 0.0, 0.0])}
+            self._sensors[key] = mi.load_dict(d)
+        sensor = self._sensors[key]
+        prm = mi.traverse(sensor)
+        for i, cam in enumerate(cams):
+            prm[f"s{i:03d}.to_world"] = mi.Transform4f((cam.c2w_opengl() @ np.diag([-1.0, 1.0, -1.0, 1.0])).tolist())
+        prm.update()
+        return sensor
+
+    def _raw(self, cams: list[Camera], integ, spp: int, seed: int, sampler: str | None = None) -> list[np.ndarray]:
+        """One mitsuba call for ``cams`` (equal sizes): one (H,W,C) float32 array per camera. A single camera
+        uses a plain perspective sensor (the same pixels as before batching)."""
+        w, h = int(cams[0].width), int(cams[0].height)
+        sensor = self._sensor(cams[0], sampler) if len(cams) == 1 else self._batch_sensor(cams, sampler)
+        img = np.array(self.mi.render(self.scene, sensor=sensor, integrator=integ, spp=spp, seed=seed), dtype=np.float32)
+        img = img.reshape(h, w * len(cams), -1)
+        return [img[:, i * w:(i + 1) * w] for i in range(len(cams))]
+
+    def render(self, camera: Camera, spp: int | None = None, outputs=("rgb", "alpha"), seed: int = 0) -> RenderOutput:
+        """Render one view; ``outputs`` is a subset of OUTPUTS. Deterministic for a given ``seed``
+        (the same pixels as ``render_views([camera], ...)``)."""
+        return self.render_views([camera], spp, outputs, seed)[0]
+
+    def render_views(self, cameras: list[Camera], spp: int | None = None, outputs=("rgb", "alpha"), seed: int = 0,
+                     batch_samples: int = BATCH_SAMPLES) -> list[RenderOutput]:
+        """Render every camera, several views per mitsuba call (a ``batch`` sensor): cameras of one size are
+        taken in order in chunks of ``max(1, batch_samples // (W*H*spp))`` views, chunk k seeded ``seed + k``.
+        The pixels depend on (cameras, spp, seed, ``batch_samples``) only, so the same request on two meshes
+        with identical geometry gives identical images (a GT and a perfect prediction). One camera alone is
+        rendered exactly as :meth:`render` renders it."""
+        outs = tuple(outputs)
+        spp = self._check_request(outs, spp)
+        cams = list(cameras)
+        for c in cams:
+            self.check_camera(c)
+        want_rgb, want_aov = "rgb" in outs, "depth" in outs or "normal" in outs
+        main_pass = want_rgb or want_aov or "alpha" in outs
+        results: list = [None] * len(cams)
+        by_size: dict = {}
+        for i, c in enumerate(cams):
+            by_size.setdefault((int(c.width), int(c.height)), []).append(i)
+        chunk_no = 0
+        for (w, h), idx in by_size.items():
+            per = max(1, int(batch_samples) // (w * h * (spp if main_pass else 1)))
+            for k in range(0, len(idx), per):
+                part = idx[k:k + per]
+                group = [cams[i] for i in part]
+                masks = [None] * len(group)
+                if "mask" in outs:
+                    integ, _ = self._integrator(False, False, 0)
+                    masks = [(np.isfinite(a[..., 3]) & (a[..., 3] >= 0.5))
+                             for a in self._raw(group, integ, 1, seed + chunk_no, "grid")]
+                if not main_pass:
+                    for i, m in zip(part, masks):
+                        results[i] = RenderOutput(None, None, None, None, None, self.variant, 0, 1,
+                                                  "pixel-centre mask", m)
+                else:
+                    integ, name = self._integrator(want_rgb, want_aov, 0)  # mitsuba splits huge renders itself
+                    raws = self._raw(group, integ, spp, seed + chunk_no)
+                    for i, cam, a, m in zip(part, group, raws, masks):
+                        results[i] = self._decode(a, cam, outs, spp, name, m)
+                chunk_no += 1
+        return results
+
+    def _decode(self, a: np.ndarray, camera: Camera, outs: tuple, spp: int, name: str, mask) -> RenderOutput:
+        """One view's raw (H,W,C) film (RGBA, then position and normal AOVs) into a :class:`RenderOutput`."""
+        want_rgb, want_aov = "rgb" in outs, "depth" in outs or "normal" in outs
         finite = np.isfinite(a)
         nan_count = int((~finite).any(-1).sum())
         if nan_count:

@@ -233,10 +233,13 @@ class SyntheticDataset:
 
     def items(self) -> list[Item]:
         out = []
+        rv = self._index.get("reference_views") or {}
         for e in self._index["objects"]:
             cam = Camera.from_dict(self._cameras[e["id"]], where=str(self.root / "cameras.json"))
             meta = {k: e[k] for k in ("style", "dims_m", "genus", "faces", "material", "sha256")}
             meta.update(dataset="synthetic", version=self.version, seed=self.seed, view_source="rendered-from-gt")
+            if "spp" in rv:  # how the reference image was made: a perfect prediction rendered so reproduces it
+                meta["reference_render"] = {"spp": int(rv["spp"]), "seed": int(rv.get("sampler_seed", 0)), "png8": True}
             out.append(Item(e["id"], e["category"], str(self.root / e["mesh"]), "y-up", cam,
                             str(self.root / e["image"]), str(self.root / e["mask"]), bool(e["textured"]), meta))
         return out

@@ -135,3 +135,27 @@ def test_gt_render_cache_stays_in_its_folder_for_a_hostile_item_id(case, tmp_pat
     written = [p for p in tmp_path.rglob("*") if p.is_file()]
     assert written and all(cache in p.parents for p in written)
     assert not (tmp_path / "escaped").exists()
+
+
+def test_a_perfect_prediction_is_perfect_at_a_declared_reference_render(case, tmp_path):
+    """A reference image stored as the synthetic set stores its own (mitsuba, 16 spp, seed 0, 8-bit RGBA PNG):
+    with the item's ``reference_render`` declared, the GT as prediction reproduces it pixel for pixel (PSNR
+    inf, capped at 100; SSIM 1); without it the prediction is rendered at the protocol's 4 spp and is not."""
+    from dataclasses import replace
+
+    from svrbench.bench.core.imageio import write_png
+    from svrbench.bench.render.mitsuba import RenderScene
+
+    item, d = case
+    r = RenderScene.from_file(item.gt_path).render(item.camera, spp=16, outputs=("rgb", "alpha", "mask"), seed=0)
+    write_png(tmp_path / "ref.png", np.concatenate([r.rgb_srgb, r.alpha[..., None]], -1))
+    write_png(tmp_path / "ref_mask.png", r.mask)
+    base = replace(item, image_path=str(tmp_path / "ref.png"), mask_path=str(tmp_path / "ref_mask.png"))
+    proto = parse_protocol(PROTO, "tiny.toml")
+    plan = plan_protocol(proto, textured_gt=False)
+    declared = replace(base, meta={"reference_render": {"spp": 16, "seed": 0, "png8": True}})
+    res = evaluate_images(item.gt_path, "y-up", declared, proto, plan, np.eye(4), RefView(item))
+    assert res.metrics["psnr"]["reference"] == 100.0 and math.isinf(res.per_view["reference"]["psnr"][0])
+    assert res.metrics["ssim"]["reference"] == 1.0 and res.metrics["mask_iou"]["reference"] == 1.0
+    plain = evaluate_images(item.gt_path, "y-up", base, proto, plan, np.eye(4), RefView(item))
+    assert plain.metrics["psnr"]["reference"] < 60.0 and plain.metrics["ssim"]["reference"] < 1.0

@@ -294,3 +294,60 @@ def test_render_is_straight_alpha_and_composites_as_its_own_rgba_png(sphere_scen
     c, alpha = read_image(tmp_path / "r.png")
     assert psnr(composite(c, alpha), got) > 45.0
     assert np.abs(composite(c, alpha) - got)[edge].max() < 4 / 255
+
+
+# --- batched renders (render_views: a batch sensor, several views per mitsuba call) ---------------------------
+def _ring(n=6, size=24):
+    return [Camera(15.0 + 5 * i, 60.0 * i, 2.5, width=size, height=size) for i in range(n)]
+
+
+def test_one_camera_in_render_views_is_render_bit_for_bit(box_scene):
+    cam = _ring(1)[0]
+    a = box_scene.render(cam, spp=4, outputs=("rgb", "alpha", "mask", "depth"), seed=3)
+    b = box_scene.render_views([cam], spp=4, outputs=("rgb", "alpha", "mask", "depth"), seed=3)[0]
+    for k in ("rgb_linear", "alpha", "mask", "depth"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
+
+
+def test_batched_views_are_the_per_view_images_within_render_noise(box_scene):
+    from svrbench.metrics.image import composite, psnr
+
+    cams = _ring(6)
+    outs = ("rgb", "alpha", "mask", "depth")
+    bat = box_scene.render_views(cams, spp=16, outputs=outs)
+    per = [box_scene.render(c, spp=16, outputs=outs) for c in cams]
+    noise = [box_scene.render(c, spp=16, outputs=outs, seed=9) for c in cams]
+    for i, (b, p, q) in enumerate(zip(bat, per, noise)):
+        assert b.rgb_linear.shape == (24, 24, 3) and b.mask.shape == (24, 24)
+        # view i lands in view i's place: its pixel-centre mask is view i's, not a neighbour's
+        assert np.array_equal(b.mask, p.mask), i
+        others = [j for j in range(len(cams)) if j != i]
+        assert all(not np.array_equal(b.mask, per[j].mask) for j in others)
+        # colour within the noise of two per-view renders with different seeds
+        d_new = psnr(composite(b.rgb_srgb, b.alpha), composite(p.rgb_srgb, p.alpha))
+        d_noise = psnr(composite(q.rgb_srgb, q.alpha), composite(p.rgb_srgb, p.alpha))
+        assert d_new > d_noise - 3.0, (i, d_new, d_noise)
+        hit = b.mask & p.mask
+        assert np.abs(b.depth[hit] - p.depth[hit]).max() < 0.05  # metres, box 2.5 m away: same surface
+
+
+def test_identical_geometry_gives_identical_batched_pixels_in_chunks(tmp_path):
+    """Two scenes of one mesh (a GT and its perfect prediction), 6 views in chunks of 2 (batch_samples):
+    bit-identical images; views of another size go in their own chunk, in the input order."""
+    p = _sphere_file(tmp_path)
+    cams = _ring(5) + [Camera(10.0, 0.0, 2.5, width=16, height=12)]
+    kw = dict(spp=4, outputs=("rgb", "alpha", "mask"), batch_samples=2 * 24 * 24 * 4)
+    a = RenderScene.from_file(p).render_views(cams, **kw)
+    b = RenderScene.from_file(p).render_views(cams, **kw)
+    assert [r.alpha.shape for r in a] == [(24, 24)] * 5 + [(12, 16)]
+    for x, y in zip(a, b):
+        assert np.array_equal(x.rgb_linear, y.rgb_linear) and np.array_equal(x.mask, y.mask)
+    # chunks are seeded seed + k: the second chunk's pixels are not the first's sample pattern repeated
+    whole = RenderScene.from_file(p).render_views(cams[:5], spp=4, outputs=("rgb", "alpha"))
+    assert not all(np.array_equal(x.rgb_linear, y.rgb_linear) for x, y in zip(a[:5], whole))
+
+
+def test_render_views_checks_every_camera(box_scene):
+    inside = Camera(0.0, 0.0, 0.01, width=8, height=8, target=(0.35, 0.1, -0.05))
+    with pytest.raises(InputError, match="inside the object's bounding box"):
+        box_scene.render_views(_ring(2) + [inside], spp=1)
