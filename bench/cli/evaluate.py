@@ -121,7 +121,8 @@ def _run(args) -> int:
     t0 = time.perf_counter()
     pred, gt = load_mesh(args.pred, args.pred_frame), load_mesh(args.gt, args.gt_frame)
     load_s = time.perf_counter() - t0
-    needs_camera = proto.image is not None or proto.visibility is not None or proto.normal_maps is not None
+    needs_camera = (proto.image is not None or proto.visibility is not None or proto.normal_maps is not None
+                    or proto.normalize.frame == "reference_camera")  # ZeroShape measures in the input camera's frame
     images = _image_inputs(args, gt) if needs_camera else None  # [visibility] and a reference-rig [normal_maps] need it
     res = evaluate_cell(pred, gt, proto, images, load_s=load_s, item_id=args.item_id).to_json()
     if args.json:

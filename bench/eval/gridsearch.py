@@ -8,7 +8,7 @@
 - ``"matchpropmesh_grid"``: MatchPropMesh's rotation-only search as the 2026-12-20 review reads
   ``matchpropmesh/align.py`` (the file could not be had here, so the Euler parametrisation is ours):
   a 24^3 grid (15 deg) scored by Chamfer on every 4th point, then the 2x denser grid inside the 64 best
-  bins (8 rotations each, 512) on all points; the lowest Chamfer wins; rotation about the origin only
+  bins (8 rotations each: the node and the half steps after it, 512) on all points; the lowest Chamfer wins; rotation about the origin only
   (both meshes are bbox-centred), no scale, no ICP.
 
 Both work on the normalised point sets the evaluation hands over, and return an
@@ -129,7 +129,7 @@ def _matchpropmesh(pv: np.ndarray, gv: np.ndarray, tree):
     scores = np.array([0.5 * float(gt_s.query(ps @ R.T)[0].mean() + p_s.query(gs @ R)[0].mean()) for R in coarse])
     top = np.argsort(scores, kind="stable")[:MATCHPROPMESH_TOPK]
     gt_t, p_t = tree(gv), tree(pv)
-    off = np.array([-0.25, 0.25]) * step  # the 2x denser grid inside a bin centred on its node
+    off = np.array([0.0, 0.5]) * step  # the 2x denser grid in the bin from its node to the next (ours: inferred)
     best = (math.inf, None)
     for k in top:
         ia, ie, ir = np.unravel_index(k, (n, n, n))

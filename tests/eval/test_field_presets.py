@@ -11,7 +11,8 @@ from svrbench.bench.eval.geometry import derive_metrics, evaluate_meshes
 from svrbench.bench.eval.points import PointSet, point_set, voxel_downsample
 from svrbench.bench.eval.protocol import Sampling, load_protocol, parse_protocol, protocol_names
 
-NEW = {"syncdreamer_gso30": False, "eschernet_gso30": False, "zeroshape": True, "matchpropmesh_gso": True,
+NEW = {"syncdreamer_gso30": False, "eschernet_gso30": False, "zeroshape": False, "zeroshape_so3": True,
+       "matchpropmesh_gso": True,
        "matchpropmesh_omni": True, "triposr_sf3d": True, "instantmesh": True, "crm": True, "one2345pp": True}
 
 
@@ -44,7 +45,7 @@ def test_presets_are_labelled_and_cite_file_and_line():
         if not p.code.startswith("unpublished"):
             assert any(c.isdigit() for c in p.notes) and ".py:" in p.notes, n  # file:line citations
     assert load_protocol("syncdreamer_gso30").alignment is None
-    assert all(load_protocol(n).also_native for n, a in NEW.items() if a)
+    assert all(load_protocol(n).also_native for n, a in NEW.items() if a) and load_protocol("zeroshape").also_native
 
 
 # --- sampling modes ----------------------------------------------------------------------------------
@@ -214,13 +215,25 @@ def test_matchpropmesh_gso_rotates_every_gt_by_minus_90_about_y():
 
 
 # --- every aligning preset on concentric spheres -------------------------------------------------------
-@pytest.mark.parametrize("name", ["zeroshape", "matchpropmesh_omni", "triposr_sf3d", "instantmesh", "crm", "one2345pp"])
+def p_is_grid(name: str) -> bool:
+    """The exhaustive grids (6,912 / 14,336 rotations) run on fewer samples here."""
+    from svrbench.bench.eval.gridsearch import GRID_MODES
+
+    a = load_protocol(name).alignment
+    return a is not None and a.mode in GRID_MODES
+
+
+@pytest.mark.parametrize("name", ["zeroshape", "zeroshape_so3", "matchpropmesh_omni", "triposr_sf3d", "instantmesh", "crm",
+                                  "one2345pp"])
 def test_aligning_presets_on_concentric_spheres(sphere, name):
     """Each of these normalises both meshes by their own bbox, so concentric spheres r = 1.1 and 1 become the same
     sphere: F = 100 at thresholds well above the sampling gap, CD is only the lateral sampling term (a small
     fraction of the frame's size), and the native and aligned columns agree."""
-    p = load_protocol(name).with_overrides(samples=3000)
-    m = evaluate_meshes(sphere(1.1, 3), sphere(1.0, 4), p).metrics
+    from svrbench.bench.core.camera import Camera
+
+    p = load_protocol(name).with_overrides(samples=1500 if p_is_grid(name) else 3000)
+    cam = Camera(20.0, 35.0, 3.0)  # zeroshape: extents along the input camera's axes
+    m = evaluate_meshes(sphere(1.1, 3), sphere(1.0, 4), p, camera=cam).metrics
     size = p.normalize.size
     assert m["chamfer_l1"] < 0.03 * size and m["native:chamfer_l1"] < 0.03 * size
     top = repr(max(p.metrics.fscore_thresholds))
@@ -240,7 +253,8 @@ def test_protocols_cli_names_the_point_mode_and_the_native_columns(capsys):
     assert sd["volume_iou"] == {"method": "grid", "grid": 64, "box": 2.0} and sd["gt_rotation"]["items"] == 19
     assert rows["eschernet_gso30"]["points"] == "vertices"
     z = rows["zeroshape"]
-    assert z["alignment_mode"] == "so3" and z["native_too"] and "native:fscore" in z["metrics"]
+    assert z["alignment_mode"] == "zeroshape_grid" and z["native_too"] and "native:fscore" in z["metrics"]
+    assert rows["zeroshape_so3"]["alignment_mode"] == "so3"
     assert main(["protocols"]) == 0
     assert "visible-depth rig=syncdreamer_16 voxel=0.01" in capsys.readouterr().out
 

@@ -1,0 +1,165 @@
+"""Released-code conventions (issue 23, Build 3-6), each against a transcription written here from the published
+code's formula: ZeroShape's view-frame normalisation and brute-force grid, MatchPropMesh's rotation-only grid,
+mesh2sdf's x-parity inside test, trimesh's (position, UV, normal)-split vertices."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from svrbench.bench.core.camera import Camera
+from svrbench.bench.eval.alignsettings import AlignSettings
+
+
+def _box_vertices(ext):
+    return np.array([[x, y, z] for x in (0, ext[0]) for y in (0, ext[1]) for z in (0, ext[2])], float)
+
+
+# --- ZeroShape ------------------------------------------------------------------------------------------
+def test_zeroshape_extents_are_taken_in_the_input_cameras_frame():
+    """The review's example: extents (1, 0.5, 0.3) (x, up, z) seen from azimuth 90, elevation 0: ZeroShape's
+    normalize_pc divides by max(view x, view y) = max(0.3, 0.5) -> scale 2; the canonical X / Y give 1."""
+    from svrbench.bench.eval.geometry import _normalization_axes
+    from svrbench.bench.eval.normalize import normalization
+
+    v = _box_vertices((1.0, 0.5, 0.3))
+    axes = _normalization_axes("reference_camera", Camera(0.0, 90.0, 3.0))
+    assert normalization(v, "bbox", "longest_xy", 1.0, axes=axes).scale == pytest.approx(2.0)
+    assert normalization(v, "bbox", "longest_xy", 1.0).scale == pytest.approx(1.0)
+    front = _normalization_axes("reference_camera", Camera(0.0, 0.0, 3.0))  # frontal, level: the two agree
+    assert normalization(v, "bbox", "longest_xy", 1.0, axes=front).scale == pytest.approx(1.0)
+    c = normalization(v, "bbox", "longest_xy", 1.0, axes=axes).center
+    assert np.allclose(c, [0.5, 0.25, 0.15])  # the bbox centre does not depend on the axes for a box
+
+
+def _zs_rot(az, el, ro):
+    """ZeroShape utils/camera.py:156-230, transcribed: Rz(roll) @ Rx(elev) @ Ry(azim) @ R_permute, with its
+    azim (rows [c,0,s],[0,1,0],[-s,0,c]), elev (rows [1,0,0],[0,c,-s],[0,s,c]), roll (rows [c,s,0],[-s,c,0],[0,0,1])."""
+    def cs(d):
+        return math.cos(math.radians(d)), math.sin(math.radians(d))
+    (ca, sa), (ce, se), (cr, sr) = cs(az), cs(el), cs(ro)
+    ry = np.array([[ca, 0, sa], [0, 1, 0], [-sa, 0, ca]])
+    rx = np.array([[1, 0, 0], [0, ce, -se], [0, se, ce]])
+    rz = np.array([[cr, sr, 0], [-sr, cr, 0], [0, 0, 1]])
+    perm = np.array([[-1, 0, 0], [0, 0, -1], [0, -1, 0]], float)
+    return rz @ rx @ ry @ perm
+
+
+def _normalize_pc(pc):
+    """utils/eval_3D.py:94-102: centre at the mean, divide by max(x extent, y extent) + 1e-7."""
+    z = pc - pc.mean(0)
+    return z / (max(np.ptp(z[:, 0]), np.ptp(z[:, 1])) + 1e-7)
+
+
+def test_zeroshape_grid_equals_a_transcription_of_brute_force_search():
+    """brute_force_search (utils/eval_3D.py:140-170) transcribed on 150-point sets: every rotation of the
+    24 x 24 x 12 grid, the prediction renormalised, the lowest (acc + comp) / 2 (brute-force distances). The
+    mode's objective, and the prediction it places, equal the transcription's best."""
+    from scipy.spatial.distance import cdist
+
+    from svrbench.bench.eval.gridsearch import grid_align
+
+    rng = np.random.default_rng(4)
+    gt = _normalize_pc(rng.random((150, 3)) * [1.0, 0.6, 0.3])
+    true = _zs_rot(105.0, 45.0, 60.0)
+    pred = (gt @ true) * 1.7 + [0.2, -0.1, 0.3] + rng.normal(scale=0.01, size=gt.shape)  # R^T: the grid undoes it
+    best = (np.inf, None)
+    for az in np.arange(24) * 15.0:
+        for el in np.arange(24) * 15.0:
+            for ro in np.arange(12) * 30.0:
+                q = _normalize_pc(pred @ _zs_rot(az, el, ro).T)
+                d = cdist(q, gt)
+                cd = 0.5 * (d.min(1).mean() + d.min(0).mean())
+                if cd < best[0]:
+                    best = (cd, q)
+    a = grid_align(pred, gt, AlignSettings(mode="zeroshape_grid"))
+    assert a.objective == pytest.approx(best[0], rel=1e-9) and a.objective < 0.02
+    placed = pred @ a.matrix[:3, :3].T + a.matrix[:3, 3]
+    assert np.allclose(placed, best[1], atol=1e-9)
+    assert a.criterion == "chamfer" and a.icp_runs == 0 and a.candidates == 6912 and a.converged is None
+
+
+def test_zeroshape_grid_works_in_the_view_frame():
+    """With the camera's axes the same search runs in view coordinates and is expressed back in canonical ones:
+    a prediction turned by a grid rotation conjugated into the canonical frame is found exactly."""
+    from svrbench.bench.eval.geometry import _normalization_axes
+    from svrbench.bench.eval.gridsearch import grid_align
+
+    rng = np.random.default_rng(5)
+    A = _normalization_axes("reference_camera", Camera(25.0, 70.0, 2.0))
+    gv = _normalize_pc(rng.random((120, 3)) * [1.0, 0.5, 0.2])  # normalised in the view frame
+    gt = gv @ A  # canonical coordinates
+    R = _zs_rot(30.0, 330.0, 90.0)
+    pred = (gv @ R) @ A  # view-frame R^T, back to canonical
+    a = grid_align(pred, gt, AlignSettings(mode="zeroshape_grid"), axes=A)
+    assert a.objective < 1e-6
+
+
+# --- MatchPropMesh ---------------------------------------------------------------------------------------
+def test_matchpropmesh_grid_is_rotation_only():
+    """A prediction turned by a node of the 24^3 grid is found exactly (CD ~ 0) with no scale and no
+    translation; a shifted copy stays shifted (no translation search), so its CD is about the shift."""
+    from svrbench.bench.eval.gridsearch import euler_grid, grid_align
+
+    rng = np.random.default_rng(6)
+    gt = rng.random((400, 3)) - 0.5
+    R = euler_grid(np.array([45.0]), np.array([90.0]), np.array([300.0]))[0]
+    a = grid_align(gt @ R, gt, AlignSettings(mode="matchpropmesh_grid"))
+    assert a.objective < 1e-9 and a.scale == 1.0 and np.allclose(a.translation, 0) and a.candidates == 13824 + 512
+    b = grid_align(gt @ R + [0.1, 0, 0], gt, AlignSettings(mode="matchpropmesh_grid"))
+    assert b.objective > 0.03 and np.allclose(b.translation, 0)
+
+
+# --- mesh2sdf's inside test ---------------------------------------------------------------------------------
+def test_x_parity_inside_test_as_mesh2sdf_on_an_open_box():
+    """A unit cube without its -x face: mesh2sdf counts crossings of each +x grid line at or below a node
+    (makelevelset3.cpp:146-182), so nodes inside the cube see 0 crossings (outside) and nodes beyond its +x
+    face see 1 (inside). Transcribed here for the nodes of a 16^3 grid of [-1, 1]^3; the robust test disagrees."""
+    import trimesh
+
+    from svrbench.metrics.volume import volume_iou, x_parity_inside
+
+    cube = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    cube.apply_translation([0.01, 0.013, 0.017])  # no node on a face
+    keep = ~np.all(np.isclose(cube.triangles_center[:, :1], -0.49), axis=1)  # drop the -x face
+    v, f = np.asarray(cube.vertices), np.asarray(cube.faces)[keep]
+    n, lo, dx = 16, np.full(3, -1.0), 2 / 16
+    got = x_parity_inside(v, f, lo, dx, n)
+    x, y, z = np.meshgrid(*[lo[k] + np.arange(n) * dx for k in range(3)], indexing="ij")
+    in_yz = (np.abs(y - 0.013) < 0.5) & (np.abs(z - 0.017) < 0.5)
+    want = in_yz & (x > 0.51)  # one crossing (the +x face) at or below the node
+    assert np.array_equal(got, want) and want.sum() > 0
+    closed = x_parity_inside(v, np.asarray(cube.faces), lo, dx, n)
+    assert np.array_equal(closed, in_yz & (x > -0.49) & (x < 0.51))  # watertight: the plain inside
+    twice = x_parity_inside(v, np.concatenate([np.asarray(cube.faces), np.asarray(cube.faces)[:2]]), lo, dx, n)
+    assert not np.array_equal(twice, closed)  # a duplicated face crosses twice, as in mesh2sdf
+    box = (np.full(3, -1.0), np.full(3, 1.0))
+    a = volume_iou(v, f, np.asarray(cube.vertices), np.asarray(cube.faces), method="grid", grid=n, box=box,
+                   inside_test="x_parity")
+    b = volume_iou(v, f, np.asarray(cube.vertices), np.asarray(cube.faces), method="grid", grid=n, box=box)
+    assert a.value == pytest.approx(0.0) and a.value != b.value
+
+
+# --- trimesh's split vertices ---------------------------------------------------------------------------------
+def test_split_vertices_keep_uv_seam_copies(tmp_path):
+    """An OBJ quad whose shared edge is a UV seam: trimesh.load keeps the two seam positions twice (6 vertices,
+    not 4), as EscherNet's vertex Chamfer sees them (eval_3D_GSO.py:93); the welded set has 4."""
+    from svrbench.bench.core.meshio import load_mesh
+    from svrbench.bench.eval.geometry import evaluate_meshes
+    from svrbench.bench.eval.points import split_vertex_positions
+    from svrbench.bench.eval.protocol import load_protocol
+
+    obj = tmp_path / "seam.obj"
+    obj.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"
+                   "vt 0 0\nvt 0.5 0\nvt 0.5 1\nvt 0 1\nvt 0.6 0\nvt 1 0\nvt 1 1\nvt 0.6 1\n"
+                   "f 1/1 2/2 3/3\nf 1/5 3/7 4/8\n")
+    pos = split_vertex_positions(str(obj), "y-up")
+    assert len(pos) == 6 and len(np.unique(pos, axis=0)) == 4
+    gt = load_mesh(obj, "y-up")
+    assert len(gt.vertices) == 4
+    p = load_protocol("eschernet_gso30").with_overrides(metrics=("chamfer_l1",))
+    pred = load_mesh(obj, "y-up")
+    res = evaluate_meshes(pred, gt, p)
+    assert res.notes["points"]["gt"] == 6 and res.metrics["chamfer_l1"] < 1e-12
