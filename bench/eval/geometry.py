@@ -97,11 +97,16 @@ def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, 
     if not any(m != "volume_iou" for m in wanted):
         return out, {}
     nn = M.nn_distances(pred_points, gt_points, gt_index=_gt_index(gt_points))
-    if "accuracy" in wanted:
+    if spec.max_dist > 0:  # OmniObject3D mesh_eval.py:151,159: each mean over the distances below max_dist
+        acc, comp = (_mean_below(d, spec.max_dist) for d in (nn.d_pred_to_gt, nn.d_gt_to_pred))
+        for k, v in (("accuracy", acc), ("completeness", comp), ("chamfer_l1", 0.5 * (acc + comp))):
+            if k in wanted:
+                out[k] = v
+    if "accuracy" in wanted and out["accuracy"] is None:
         out["accuracy"] = float(M.accuracy(nn))
-    if "completeness" in wanted:
+    if "completeness" in wanted and out["completeness"] is None:
         out["completeness"] = float(M.completeness(nn))
-    if "chamfer_l1" in wanted:
+    if "chamfer_l1" in wanted and out["chamfer_l1"] is None:
         out["chamfer_l1"] = float(M.chamfer_l1(nn, combine=spec.chamfer_l1_combine))
     if "chamfer_l2" in wanted:
         out["chamfer_l2"] = float(M.chamfer_l2(nn, combine=spec.chamfer_l2_combine)) * spec.chamfer_l2_scale
@@ -115,6 +120,13 @@ def _derive(pred_points, pred_normals, gt_points, gt_normals, spec: MetricSpec, 
     if keep is not None:  # the NN arrays themselves, for the visible / hidden split (eval.visibility)
         keep["nn"] = nn
     return out, summarize(nn.d_pred_to_gt, nn.d_gt_to_pred, spec.fscore_op, spec.fscore_on)
+
+
+def _mean_below(d: np.ndarray, cap: float) -> float:
+    """Mean of the distances ``d`` below ``cap`` (nan when none is)."""
+    d = np.asarray(d, np.float64)
+    d = d[d < cap]
+    return float(d.mean()) if len(d) else float("nan")
 
 
 def _gt_index(gt_points: np.ndarray):

@@ -21,7 +21,7 @@ import numpy as np
 
 from svrbench.bench.core.errors import InputError
 
-MODES = ("surface", "vertices", "visible-depth")
+MODES = ("surface", "vertices", "visible-depth", "dense")
 
 
 @dataclass(frozen=True)
@@ -80,6 +80,64 @@ def visible_depth(vertices: np.ndarray, faces: np.ndarray, cameras, pixel_offset
     return PointSet(points, np.concatenate(nrm), "visible-depth")
 
 
+def dense_points(vertices: np.ndarray, faces: np.ndarray, thresh: float, seed: int) -> PointSet:
+    """OmniObject3D ``tools/mesh_eval.py:54-116`` (read_and_downsample_pcd_from_mesh): the vertices plus, on
+    each triangle of non-zero area (v0; edges e1 = v1 - v0, e2 = v2 - v0 of lengths l1, l2), the points
+    v0 + a e1 + b e2 at a = (i + 0.5) / n1, b = (j + 0.5) / n2, i <= n1, j <= n2, a + b < 1, with
+    n = floor(l / (thresh sqrt(l1 l2 / |e1 x e2|))); then shuffled (here seeded by ``seed``; the code's
+    generator is unseeded) and radius-downsampled: in that order, each point still kept drops every other
+    point within ``thresh``. Normals: those of the nearest vertex (vertices) or the face (grid points)."""
+    from scipy.spatial import cKDTree
+
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    used = np.unique(f)
+    vn = vertex_normals(v, f)
+    t = v[f]
+    e1, e2 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    l1, l2 = np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1)
+    cr = np.cross(e1, e2)
+    a2 = np.linalg.norm(cr, axis=1)
+    ok = a2 > 0
+    thr = thresh * np.sqrt(l1[ok] * l2[ok] / a2[ok])
+    n1, n2 = np.floor(l1[ok] / thr), np.floor(l2[ok] / thr)
+    e1, e2, v0, fn = e1[ok], e2[ok], t[ok, 0], cr[ok] / a2[ok, None]
+    pts, nrm, tri, loc = [np.zeros((0, 3))], [np.zeros((0, 3))], [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+    pairs = np.stack([n1, n2], 1)
+    for (a, b), idx in _groups(pairs):  # triangles with the same (n1, n2) share one local grid
+        gi, gj = np.mgrid[: int(a) + 1, : int(b) + 1].astype(np.float64) + 0.5
+        k = np.stack([gi / max(a, 1e-7), gj / max(b, 1e-7)], -1).reshape(-1, 2)
+        k = k[k.sum(1) < 1]
+        if len(k):
+            q = e1[idx, None] * k[None, :, :1] + e2[idx, None] * k[None, :, 1:] + v0[idx, None]  # the code's order
+            pts.append(q.reshape(-1, 3))
+            nrm.append(np.repeat(fn[idx], len(k), axis=0))
+            tri.append(np.repeat(idx, len(k)))
+            loc.append(np.tile(np.arange(len(k)), len(idx)))
+    grid_order = np.lexsort((np.concatenate(loc), np.concatenate(tri)))  # the code's order: triangle by triangle
+    p = np.concatenate([v[used], np.concatenate(pts)[grid_order]])
+    n = np.concatenate([vn[used], np.concatenate(nrm)[grid_order]])
+    order = np.random.default_rng(seed).permutation(len(p))
+    p, n = p[order], n[order]
+    keep = np.ones(len(p), bool)
+    for cur, near in enumerate(cKDTree(p).query_ball_point(p, thresh)):
+        if keep[cur]:
+            keep[near] = False
+            keep[cur] = True
+    return PointSet(p[keep], n[keep], "dense")
+
+
+def _groups(pairs: np.ndarray):
+    """((n1, n2), row indices) for each distinct row of ``pairs`` (K,2)."""
+    if not len(pairs):
+        return []
+    uniq, inv = np.unique(pairs, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    order = np.argsort(inv, kind="stable")
+    cuts = np.flatnonzero(np.diff(inv[order])) + 1
+    return [(tuple(uniq[inv[g[0]]]), g) for g in np.split(order, cuts)]
+
+
 def voxel_downsample(ps: PointSet, voxel: float) -> PointSet:
     """One point per occupied voxel of pitch ``voxel``: the mean of its points (open3d's rule)."""
     lo = ps.points.min(0) - 0.5 * voxel
@@ -107,6 +165,8 @@ def point_set(vertices: np.ndarray, faces: np.ndarray, sampling, seed: int, came
     elif mode == "vertices":
         used = np.unique(np.asarray(faces, np.int64))
         ps = PointSet(np.asarray(vertices, np.float64)[used], vertex_normals(vertices, faces)[used], "vertices")
+    elif mode == "dense":
+        ps = dense_points(vertices, faces, float(getattr(sampling, "density", 0.002)), seed)
     elif mode == "visible-depth":
         if not cameras:
             raise InputError("sampling.rig", "visible-depth needs a rig of cameras")

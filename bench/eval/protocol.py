@@ -54,6 +54,7 @@ class Sampling:
     voxel: float = 0.0  # > 0: voxel-downsample the points at this pitch (open3d's rule)
     pixel_offset: float = 0.5  # visible-depth: pixel (u, v) back-projected at (u + offset, v + offset); 0 = SyncDreamer's integer pixels
     vertices: str = "welded"  # vertices mode: "welded" (one point per position) or "split" (trimesh's default load: (position, UV, normal)-split)
+    density: float = 0.002  # dense mode: OmniObject3D mesh_eval's sampling pitch and radius-downsample radius (normalised units)
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,7 @@ class MetricSpec:
     volume_iou_box: float = 0.0  # occupancy IoU: 0 = union bbox; > 0 = cube of this side (normalised frame) at the GT bbox centre
     volume_iou_grid: int = 0  # method "grid": inside test at the nodes lo + i * side / grid of a cube of side volume_iou_box at the origin (mesh2sdf)
     volume_iou_inside: str = "robust"  # grid inside test: "robust" (3-ray parity, winding tie-break) or "x_parity" (mesh2sdf: parity along +x grid lines)
+    max_dist: float = 0.0  # > 0: accuracy / completeness / chamfer_l1 average only the distances below it (OmniObject3D mesh_eval)
 
 
 @dataclass(frozen=True)
@@ -211,8 +213,8 @@ class Protocol:
 
 
 # ---- validation ------------------------------------------------------------------------------
-_NEW_SAMPLING = {"mode": "surface", "rig": "", "voxel": 0.0, "pixel_offset": 0.5, "vertices": "welded"}
-_NEW_METRICS = {"volume_iou_grid": 0, "volume_iou_inside": "robust"}
+_NEW_SAMPLING = {"mode": "surface", "rig": "", "voxel": 0.0, "pixel_offset": 0.5, "vertices": "welded", "density": 0.002}
+_NEW_METRICS = {"volume_iou_grid": 0, "volume_iou_inside": "robust", "max_dist": 0.0}
 _NEW_NORMALIZE = {"frame": "canonical"}
 _TOP = {"name": str, "version": int, "title": str, "paper": str, "code": str, "approximate": bool, "notes": str, "units": str,
         "normalize": dict, "sampling": dict, "alignment": dict, "metrics": dict, "image": dict, "gt_rotation": dict,
@@ -220,7 +222,7 @@ _TOP = {"name": str, "version": int, "title": str, "paper": str, "code": str, "a
 _CHOICES = {
     "normalize.center": CENTERS, "normalize.scale": SCALES, "normalize.apply": ("gt", "each", "gt_only"),
     "normalize.frame": ("canonical", "reference_camera"),
-    "sampling.method": ("uniform", "poisson"), "sampling.mode": ("surface", "vertices", "visible-depth"),
+    "sampling.method": ("uniform", "poisson"), "sampling.mode": ("surface", "vertices", "visible-depth", "dense"),
     "sampling.vertices": ("welded", "split"), "metrics.volume_iou_inside": ("robust", "x_parity"),
     "metrics.chamfer_l1_combine": ("mean", "sum"), "metrics.chamfer_l2_combine": ("mean", "sum"),
     "metrics.fscore_op": ("<=", "<"), "metrics.fscore_on": ("distance", "squared"),
@@ -232,9 +234,9 @@ _CHOICES = {
 _ELEMENT = {"metrics.names": str, "metrics.fscore_thresholds": float, "image.rigs": str, "image.metrics": str,
             "image.novel_metrics": str, "visibility.metrics": str, "health.metrics": str,
             "normal_maps.thresholds": float}
-_POSITIVE = {"visibility.tolerance", "visibility.size", "normal_maps.size", "sampling.n", "metrics.volume_iou_points", "image.size", "normalize.size", "metrics.chamfer_l2_scale"}
+_POSITIVE = {"sampling.density", "visibility.tolerance", "visibility.size", "normal_maps.size", "sampling.n", "metrics.volume_iou_points", "image.size", "normalize.size", "metrics.chamfer_l2_scale"}
 _NON_NEGATIVE = {"image.spp", "image.lpips_size", "image.psnr_size", "metrics.volume_iou_box", "sampling.voxel",
-                 "metrics.volume_iou_grid", "sampling.pixel_offset"}
+                 "metrics.volume_iou_grid", "sampling.pixel_offset", "metrics.max_dist"}
 
 
 def _typed(value, typ, where: str, element=None):

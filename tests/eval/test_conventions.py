@@ -163,3 +163,66 @@ def test_split_vertices_keep_uv_seam_copies(tmp_path):
     pred = load_mesh(obj, "y-up")
     res = evaluate_meshes(pred, gt, p)
     assert res.notes["points"]["gt"] == 6 and res.metrics["chamfer_l1"] < 1e-12
+
+
+# --- OmniObject3D mesh_eval --------------------------------------------------------------------------------
+def _mesh_eval_points(v, f, thresh, seed):
+    """tools/mesh_eval.py:17-26,78-116, transcribed (triangle by triangle), shuffled by the permutation
+    default_rng(seed) draws (the code's generator is unseeded)."""
+    from scipy.spatial import cKDTree
+
+    out = [v[np.unique(f)]]
+    for t in v[f]:
+        e1, e2 = t[1] - t[0], t[2] - t[0]
+        l1, l2, a2 = np.linalg.norm(e1), np.linalg.norm(e2), np.linalg.norm(np.cross(e1, e2))
+        if not a2 > 0:
+            continue
+        thr = thresh * np.sqrt(l1 * l2 / a2)
+        n1, n2 = np.floor(l1 / thr), np.floor(l2 / thr)
+        c = np.mgrid[:n1 + 1, :n2 + 1] + 0.5
+        c[0] /= max(n1, 1e-7)
+        c[1] /= max(n2, 1e-7)
+        k = np.transpose(c, (1, 2, 0))
+        k = k[k.sum(-1) < 1]
+        out.append(e1 * k[:, :1] + e2 * k[:, 1:] + t[0])
+    pcd = np.concatenate(out)
+    pcd = pcd[np.random.default_rng(seed).permutation(len(pcd))]
+    mask = np.ones(len(pcd), bool)
+    for cur, idx in enumerate(cKDTree(pcd).query_ball_point(pcd, thresh)):
+        if mask[cur]:
+            mask[idx] = False
+            mask[cur] = True
+    return pcd[mask]
+
+
+def test_omniobject3d_mesh_eval_against_a_transcription():
+    """One case by mesh_eval's formula: a 5 cm box (plus a far 1 cm cube) against a shifted, slightly larger
+    box. The preset's dense points equal the transcription's (same shuffle); CD = (mean d2s[< 0.1] +
+    mean s2d[< 0.1]) / 2 on them, the far cube's distances (>= 0.1) dropped."""
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    from svrbench.bench.core.meshio import LoadedMesh
+    from svrbench.bench.eval.geometry import evaluate_meshes
+    from svrbench.bench.eval.points import dense_points
+    from svrbench.bench.eval.protocol import load_protocol
+
+    gt = trimesh.util.concatenate([trimesh.creation.box(extents=(0.05, 0.04, 0.03)),
+                                   trimesh.creation.box(extents=(0.01, 0.01, 0.01)).apply_translation([0.3, 0, 0])])
+    pred = trimesh.creation.box(extents=(0.052, 0.04, 0.031)).apply_translation([0.003, 0.001, 0.0])
+    p = load_protocol("omniobject3d_mesh")
+    mesh = {k: LoadedMesh(np.asarray(m.vertices, float), np.asarray(m.faces), "<m>", "y-up")
+            for k, m in (("gt", gt), ("pred", pred))}
+    res = evaluate_meshes(mesh["pred"], mesh["gt"], p)
+    pts = {}
+    for k, seed in (("gt", 0), ("pred", 1)):  # the GT's seed, the prediction's seed + 1 (eval.geometry)
+        m = mesh[k]
+        pts[k] = _mesh_eval_points(m.vertices, m.faces, 0.002, seed)
+        assert np.array_equal(dense_points(m.vertices, m.faces, 0.002, seed).points, pts[k])
+    assert 1000 < len(pts["gt"]) and res.notes["points"]["gt"] == len(pts["gt"])
+    d2s = cKDTree(pts["gt"]).query(pts["pred"])[0]
+    s2d = cKDTree(pts["pred"]).query(pts["gt"])[0]
+    want = 0.5 * (d2s[d2s < 0.1].mean() + s2d[s2d < 0.1].mean())
+    assert (s2d >= 0.1).any()
+    assert res.metrics["chamfer_l1"] == pytest.approx(want, rel=1e-12)
+    assert res.metrics["chamfer_l1"] < 0.5 * (d2s.mean() + s2d.mean())
