@@ -95,6 +95,7 @@ class ProtocolInfo:
     approximate: bool
     items: tuple[str, ...]
     methods: tuple[str, ...]
+    noise_floor: str = ""  # the preset's stated floor (``[image] noise_floor``) when the records are its version
 
 
 @dataclass(frozen=True)
@@ -245,7 +246,8 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
         methods = tuple(sorted({r.method for r in recs}))
         items = tuple(sorted({r.item for r in recs}))
         papers = sorted({r.paper for r in recs if r.paper})
-        infos.append(ProtocolInfo(p, papers[0] if papers else None, any(r.approximate for r in recs), items, methods))
+        infos.append(ProtocolInfo(p, papers[0] if papers else None, any(r.approximate for r in recs), items, methods,
+                                  _noise_floor(p, {r.protocol_version for r in recs})))
         for m in methods:
             if (ac := AlignmentCounts.of(r for r in recs if r.method == m)).aligned:
                 alignments[(p, m)] = ac
@@ -274,6 +276,22 @@ def build_table(run: Run, protocols: Sequence[str] | None = None, metrics: Seque
     return _with_notes(table)
 
 
+def _noise_floor(name: str, versions: set) -> str:
+    """The preset ``name``'s stated image noise floor, prefixed by its version, when every record is of that
+    version; "" otherwise (no such preset, no floor stated, records of another version)."""
+    from svrbench.bench.core.errors import InputError
+    from svrbench.bench.eval.protocol import load_protocol, protocol_names
+
+    if name not in protocol_names():
+        return ""
+    try:
+        p = load_protocol(name)
+    except InputError:
+        return ""
+    floor = p.image.noise_floor if p.image is not None else ""
+    return f"v{p.version}: {floor}" if floor and versions == {p.version} else ""
+
+
 def _with_notes(t: Table) -> Table:
     notes = [f"Cells: mean [lo, hi], {int(CONFIDENCE * 100)}% percentile-bootstrap interval of the mean "
              f"({t.resamples} resamples, seed {t.seed}), over the complete set: the items for which every "
@@ -298,6 +316,8 @@ def _with_notes(t: Table) -> Table:
             else:
                 text += "; none left out"
             notes.append(text + ".")
+        if info.noise_floor:
+            notes.append(f"{info.name}: noise floor (the GT mesh scored as its own prediction), {info.noise_floor}.")
         if any(t.columns[j].metric.split("@", 1)[0] in CAPPED_METRICS for j in idx):
             capped = sum(t.stats[j].capped for j in idx if t.columns[j].metric.split("@", 1)[0] in CAPPED_METRICS)
             notes.append(f"{info.name}: PSNR of identical images (inf) is capped at {PSNR_CAP_DB:g} dB "

@@ -60,6 +60,8 @@ def protocol_block(t: Table) -> str:
     for m in t.methods:
         if (ac := t.alignments.get((info.name, m))) is not None:
             lines.append(f"  {m}: {ac.text()}")
+    if info.noise_floor:
+        lines.append(f"  noise floor (the GT mesh scored as its own prediction), {info.noise_floor}")
     return "\n".join(lines) + "\n"
 
 

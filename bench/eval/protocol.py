@@ -90,6 +90,7 @@ class ImageSpec:
     clip_mode: str = "reference"  # "reference": each view vs the reference image; "paired": view i vs GT view i
     ssim: str = "skimage"  # "skimage": 7x7 uniform window; "gaussian": torchmetrics default (11x11, sigma 1.5)
     resize: str = "bicubic"  # filter of the psnr_size / lpips_size resizes: "area" (cv2.INTER_AREA) or "bicubic"
+    noise_floor: str = ""  # measured: the GT mesh scored as its own prediction (tables print it under the protocol)
 
 
 EXTRA_TABLES = ("visibility", "health", "normal_maps")  # --metrics words that turn on a protocol table
@@ -161,6 +162,8 @@ class Protocol:
         for k in ("gt_rotation", "also_native", "visibility", "health", "normal_maps"):
             if not d[k]:
                 del d[k]
+        if d.get("image"):
+            d["image"].pop("noise_floor", None)  # a measured statement, not a setting
         for sec, keys in (("sampling", _NEW_SAMPLING), ("metrics", _NEW_METRICS), ("normalize", _NEW_NORMALIZE)):
             for key, default in keys.items():
                 if d[sec].get(key) == default:

@@ -345,3 +345,22 @@ def test_alignment_flags_are_counted_per_method_and_protocol(tmp_path, capsys):
     assert main(["table", str(run), "--format", "md", "--paper", "none"]) == 0
     assert "m1: unconverged alignments: unknown for all 4" in capsys.readouterr().out
     assert "unconverged alignments: unknown for all 4" in (run / "tables" / "protocol_aligned_p.md").read_text()
+
+
+def test_the_presets_noise_floor_is_printed_under_its_table_for_records_of_its_version(tmp_path):
+    """bench_images states its floor (``[image] noise_floor``): printed under the table (terminal, notes) when
+    every record is the preset's version; records of an older version get no floor line."""
+    from svrbench.bench.eval.protocol import load_protocol
+    from svrbench.reports.terminal import terminal_tables
+
+    p = load_protocol("bench_images")
+    assert p.image.noise_floor and "100" in p.image.noise_floor
+    for version, shown in ((p.version, True), (p.version - 1, False)):
+        run = tmp_path / f"run{version}"
+        for i in range(3):
+            rec = _record("oracle", f"i{i}", "bench_images", metrics={"psnr": {"reference": 100.0}})
+            _put(run, {**rec, "protocol": {**rec["protocol"], "version": version}})
+        _, per = build_tables(load_run(run))
+        line = f"noise floor (the GT mesh scored as its own prediction), v{p.version}: {p.image.noise_floor}"
+        assert (line in terminal_tables(per)) is shown
+        assert any(line in n for n in per["bench_images"].notes) is shown
