@@ -257,8 +257,11 @@ def write_pages(run: Run, out: Path, per: Mapping, env, *, renders: bool = True,
         pi = t.protocols[0]
         view = table_view(t, lambda m: mhref(m), stand_ins)
         paired = _paired(run, t, view, paired_rows)
+        from svrbench.reports.seeds import seed_spreads, spread_view
+
+        seeds = [spread_view(x) for x in seed_spreads(run, t)]
         tables.append({"name": name, "paper": pi.paper, "approximate": pi.approximate, "n_items": len(pi.items),
-                       **view, "paired": paired})
+                       **view, "paired": paired, "seeds": seeds})
     if len(paired_rows) > 1:  # every pair of every column, full precision (the sections show them rounded)
         import io
 

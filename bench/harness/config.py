@@ -35,7 +35,7 @@ _DATASET_KEYS = {"name": str, "path": str, "frame": str, "limit": int, "seed": i
 #: ``[[methods]]``: the harness's keys, then an external command's (``svrbench.methods.external.EXTERNAL_KEYS``).
 _METHOD_KEYS = {"id": str, "label": str, "options": dict, "timeout_s": (int, float), "command": list, "env": dict,
                 "output_frame": str, "out": str, "cwd": str, "version": str, "needs": list, "description": str,
-                "resources": dict}
+                "resources": dict, "seeds": list}
 _PROTOCOL_KEYS = {"names": list}
 
 
@@ -46,10 +46,14 @@ class MethodSpec:
     options: Mapping[str, Any] = field(default_factory=dict)
     timeout_s: float = 600.0
     external: Mapping[str, Any] | None = None  # the external-command spec when `command` is given
+    seed: int | None = None  # one of the entry's `seeds` (label "<label>@seed<k>"); None: the run's seed
 
     def fingerprint(self) -> dict:
-        return {"id": self.id, "label": self.label, "options": dict(self.options),
-                "external": dict(self.external) if self.external else None}
+        out = {"id": self.id, "label": self.label, "options": dict(self.options),
+               "external": dict(self.external) if self.external else None}
+        if self.seed is not None:  # only then: the keys of entries without `seeds` stay as they were
+            out["seed"] = self.seed
+        return out
 
 
 @dataclass(frozen=True)
@@ -162,8 +166,25 @@ def parse_methods(methods_raw: Any, where: str, default_timeout: float = 600.0) 
             stray = [k for k in EXTERNAL_KEYS if k in m and k != "timeout_s"]
             if stray:
                 raise InputError(f"{at}.{stray[0]}", "only an external method (with `command`) takes this key")
-        methods.append(MethodSpec(m["id"], label, dict(m.get("options", {})), timeout, external))
+        seeds = _seeds(m.get("seeds"), f"{at}.seeds")
+        for seed in seeds:  # `seeds = [0, 1, 2]`: one entry per seed, labelled "<label>@seed<k>"
+            lab = label if seed is None else f"{label}@seed{seed}"
+            if seed is not None and lab in labels:
+                raise InputError(f"{at}.seeds", f"label {lab!r} is taken by another entry")
+            labels.add(lab)
+            methods.append(MethodSpec(m["id"], lab, dict(m.get("options", {})), timeout, external, seed))
     return tuple(methods)
+
+
+def _seeds(raw, where: str) -> list:
+    """``[None]`` without ``seeds``; else the listed seeds (non-empty, unique, integers >= 0)."""
+    if raw is None:
+        return [None]
+    if not raw or not all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 2**63 for x in raw):
+        raise InputError(where, f"must be a non-empty list of integers >= 0, got {raw!r}")
+    if len(set(raw)) != len(raw):
+        raise InputError(where, f"seeds repeat: {raw!r}")
+    return list(raw)
 
 
 def parse_config(data: Mapping[str, Any], source: str, base_dir: Path) -> RunConfig:

@@ -218,7 +218,7 @@ class Runner:
             item={"id": item.id, "category": item.category, "dataset": self.dataset.name,
                   "dataset_version": str(self.dataset.version)},
             protocol={"name": p.name, "version": p.version, "approximate": p.approximate, "paper": p.paper},
-            seed=self.cfg.seed, config_hash=self.cfg.fingerprint(), **self.provenance, **kw)
+            seed=_seed(self.cfg, task), config_hash=self.cfg.fingerprint(), **self.provenance, **kw)
         try:
             rec.save(self.store)
         except OSError as e:  # e.g. a folder where record.json should be: reported by the driver, run goes on
@@ -246,7 +246,7 @@ class Runner:
         from svrbench.methods.base import MethodContext
 
         work = run_path(self.out, "work", task.method.label, task.item.id)
-        rkey = digest([task.method.fingerprint(), task.version, self.cfg.seed, task.input_hash])
+        rkey = digest([task.method.fingerprint(), task.version, _seed(self.cfg, task), task.input_hash])
         cached = None if task.recompute else ReconstructionInfo.load(work / "reconstruction.json")
         if cached is not None and cached.key == rkey and _output_intact(cached):
             return cached
@@ -256,7 +256,7 @@ class Runner:
         t = time.perf_counter()
         view = self._reference_view(task)
         view_s = time.perf_counter() - t
-        ctx = MethodContext(seed=self.cfg.seed, gt_path=item.gt_path if "gt_mesh" in info.needs else None,
+        ctx = MethodContext(seed=_seed(self.cfg, task), gt_path=item.gt_path if "gt_mesh" in info.needs else None,
                             gt_frame=item.gt_frame, options={"item_id": item.id})
         work.mkdir(parents=True, exist_ok=True)
         r = method.reconstruct(view, work, ctx)
@@ -323,6 +323,11 @@ class Runner:
                          **({"unwritten": summary.unwritten} if summary.unwritten else {})},
                 seed=self.cfg.seed, started=self.started,
                 ended=time.strftime("%Y-%m-%dT%H:%M:%S%z") if finished else None).save(self.store)
+
+
+def _seed(cfg: RunConfig, task: Task) -> int:
+    """The method's seed: its entry's (one of ``seeds = [...]``), else the run's."""
+    return cfg.seed if getattr(task.method, "seed", None) is None else task.method.seed
 
 
 #: Key in ``Record.notes`` of a record whose worker was killed from outside (``kill -9``, the OOM killer):
