@@ -46,6 +46,16 @@ def read_sidecar(path: Path) -> tuple[Camera | None, str | None]:
     return cam, (str(cat) if cat is not None else None)
 
 
+def item_id(stem: str) -> str:
+    """The item id of a file stem: the stem itself, or, for a name that is not valid UTF-8 (its bytes
+    decoded by the file system as surrogates), the stem with each undecodable byte written ``\\xNN``."""
+    try:
+        stem.encode("utf-8")
+        return stem
+    except UnicodeEncodeError:
+        return os.fsencode(stem).decode("utf-8", "backslashreplace")
+
+
 class FolderDataset:
     """``load_dataset("folder", root=..., frame="y-up", seed=0, category="unknown")``."""
 
@@ -69,9 +79,10 @@ class FolderDataset:
             raise InputError(self.root, f"no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder")
         seen: dict[str, Path] = {}
         for p in meshes:
-            if p.stem in seen:
-                raise InputError(p, f"two meshes share the id {p.stem!r} ({seen[p.stem].name} and {p.name})")
-            seen[p.stem] = p
+            oid = item_id(p.stem)
+            if oid in seen:
+                raise InputError(p, f"two meshes share the id {oid!r} ({seen[oid].name} and {p.name})")
+            seen[oid] = p
         self._meshes = seen
         self._items: list[Item] | None = None
 
@@ -88,14 +99,15 @@ class FolderDataset:
 
         from svrbench.bench.core.inputs import check_input_file
 
-        side = self.root / f"{oid}.json"
+        stem = mesh.stem  # the file name as it is on disk (the id may escape undecodable bytes)
+        side = self.root / f"{stem}.json"
         meta: dict[str, object] = {"dataset": "folder"}
         try:
             check_input_file(mesh, what="mesh file")
             cam, cat = read_sidecar(side) if os.path.lexists(side) else (None, None)  # a FIFO is refused, not read
         except InputError as e:  # this item fails alone (meta["error"]); the others run
             cam, cat, meta["error"] = None, None, str(e)
-        image, mask = self._find(oid), self._find(f"{oid}_mask")
+        image, mask = self._find(stem), self._find(f"{stem}_mask")
         meta["camera_source"] = "json" if cam else None
         if image is None:
             if cam is None and "error" not in meta:

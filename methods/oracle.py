@@ -49,11 +49,10 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, fraction: float) -> tuple[
 
 def _write_with_materials(gt_path, gt_frame: str, transform: np.ndarray, out: Path) -> Path:
     """The GT scene with its materials, moved into the canonical frame and by ``transform``, as GLB."""
-    import trimesh
-
     from svrbench.bench.core.frames import frame_matrix
+    from svrbench.bench.core.meshio import load_trimesh
 
-    scene = trimesh.load(str(gt_path), force="scene", process=False)
+    scene = load_trimesh(gt_path, "scene")  # through the input guard, textures included
     m = np.eye(4)
     m[:3, :3] = frame_matrix(gt_frame)
     scene.apply_transform(transform @ m)

@@ -111,7 +111,10 @@ def to_csv(t: Table) -> str:
 
 
 def _md_escape(s: str) -> str:
-    return s.replace("|", "\\|")
+    """A Markdown table cell: ``|`` escaped, HTML (``<``, ``>``, ``&``) as entities so a label cannot be
+    markup in a renderer, newlines as spaces."""
+    s = " ".join(str(s).splitlines())
+    return s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace("|", "\\|")
 
 
 def caption(t: Table) -> str:

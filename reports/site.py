@@ -81,7 +81,7 @@ def value_text(r: Row, key: str) -> str:
     v = r.metrics[key]
     if v is None:
         return f"null ({r.null_reason(key)})"
-    return f"{v:.4g}" if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+    return f"{v:.4g}" if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
 
 
 def _sort_value(v: float | None) -> str:

@@ -57,7 +57,11 @@ def _guarded_resolver(path: Path):
             return data
 
     Guarded.refused = []
-    return Guarded(str(path))
+    r = Guarded(str(path))
+    # trimesh names (and hashes) the scene's nodes after the file: a name that is not UTF-8 is escaped
+    r.file_name = os.fsencode(r.file_name).decode("utf-8", "backslashreplace")
+    r.file_path = os.fsencode(str(r.file_path)).decode("utf-8", "backslashreplace")
+    return r
 
 
 @dataclass(frozen=True)
@@ -148,11 +152,10 @@ class _embedded_image_bound:
         return False
 
 
-def read_scene(path: str | Path, frame: str = "y-up", materials: bool = True) -> list[MeshPart]:
-    """The triangle geometries of ``path`` (OBJ/PLY/GLB/glTF/OFF/STL) in the canonical frame, one per
-    scene-graph instance (node transforms applied). ``materials=False`` skips materials (faster).
-    Raises InputError: file not found / unsupported format / empty file / cannot be read as a mesh /
-    no triangles."""
+def load_trimesh(path: str | Path, force: str = "scene", materials: bool = True, **kwargs):
+    """trimesh's ``load`` of ``path`` through the input guard: the file and every file it names (MTL,
+    textures, glTF buffers and images) regular and within bounds, embedded images within the pixel bound;
+    InputError naming the file otherwise (file not found / unsupported format / empty / cannot be read)."""
     import trimesh
 
     path = Path(path)
@@ -164,8 +167,8 @@ def read_scene(path: str | Path, frame: str = "y-up", materials: bool = True) ->
     resolver = _guarded_resolver(path)
     try:
         with open_input(path, MAX_MESH_BYTES, "mesh file") as fh, _embedded_image_bound() as big:
-            scene = trimesh.load(fh, file_type=path.suffix.lower()[1:], resolver=resolver, force="scene",
-                                 process=False, skip_materials=not materials)
+            loaded = trimesh.load(fh, file_type=path.suffix.lower()[1:], resolver=resolver, force=force,
+                                  skip_materials=not materials, **{"process": False, **kwargs})
     except InputError:
         raise
     except Exception as e:  # trimesh raises many types for corrupt files
@@ -176,6 +179,16 @@ def read_scene(path: str | Path, frame: str = "y-up", materials: bool = True) ->
         raise resolver.refused[0]
     if big:
         raise InputError(path, f"has an embedded image of {big[0]} pixels, over the {_max_pixels()}-pixel limit")
+    return loaded
+
+
+def read_scene(path: str | Path, frame: str = "y-up", materials: bool = True) -> list[MeshPart]:
+    """The triangle geometries of ``path`` (OBJ/PLY/GLB/glTF/OFF/STL) in the canonical frame, one per
+    scene-graph instance (node transforms applied). ``materials=False`` skips materials (faster).
+    Raises InputError: file not found / unsupported format / empty file / cannot be read as a mesh /
+    no triangles."""
+    path = Path(path)
+    scene = load_trimesh(path, "scene", materials)
     parts = []
     for node in scene.graph.nodes_geometry:
         transform, geom_name = scene.graph[node]

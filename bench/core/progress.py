@@ -31,6 +31,10 @@ class Progress:
             self.bar = tqdm(total=self.total, desc=desc, unit=unit, file=self.stream, dynamic_ncols=True)
 
     def line(self, text: str = "") -> str:
+        """The progress line; ``text`` (item ids and such) as one printable line (ESC, newlines escaped)."""
+        from svrbench.bench.core.errors import one_line
+
+        text = one_line(text)
         el = time.perf_counter() - self.t0
         eta = el / self.done * (self.total - self.done) if self.done else float("nan")
         tail = f", ETA {_secs(eta)}" if self.done < self.total and self.done else ""
@@ -41,7 +45,9 @@ class Progress:
         if self.bar is not None:
             self.bar.update(n)
             if text:
-                self.bar.set_postfix_str(text[:60], refresh=False)
+                from svrbench.bench.core.errors import one_line
+
+                self.bar.set_postfix_str(one_line(text)[:60], refresh=False)
         elif self.every > 0 and (self.done % self.every == 0 or self.done >= self.total):
             print(self.line(text), file=self.stream, flush=True)
 

@@ -183,12 +183,11 @@ def split_vertex_positions(path: str, frame: str) -> np.ndarray | None:
     by all three (trimesh ``grouping.merge_vertices``: ``merge_tex`` / ``merge_norm`` False), so a UV
     seam keeps one copy per side (EscherNet ``metrics/eval_3D_GSO.py:93``). None when trimesh cannot
     read the file as one mesh."""
-    import trimesh
-
     from svrbench.bench.core.frames import to_canonical
+    from svrbench.bench.core.meshio import load_trimesh
 
     try:
-        m = trimesh.load(path, force="mesh")
+        m = load_trimesh(path, "mesh", process=True)  # trimesh's defaults, through the input guard
     except Exception:  # noqa: BLE001 - any trimesh failure: the welded set stands
         return None
     v = np.asarray(getattr(m, "vertices", np.zeros((0, 3))), np.float64)

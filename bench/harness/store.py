@@ -127,9 +127,17 @@ class LocalStore:
         return write_json_atomic(location, data)
 
     def read_json(self, location) -> Any | None:
-        from svrbench.bench.core.jsonio import read_json
+        """The decoded file through the input guard (regular, within the JSON bound: a FIFO is never
+        opened, a 10 GB "record" never read); None when missing or unusable, as a torn write is."""
+        from svrbench.bench.core.errors import InputError
+        from svrbench.bench.core.jsonio import load_json_input
 
-        return read_json(location) if Path(location).is_file() else None  # a FIFO is never opened
+        if not Path(location).is_file():
+            return None
+        try:
+            return load_json_input(location, what="record file")
+        except InputError:
+            return None
 
     def is_file(self, location) -> bool:
         return Path(location).is_file()

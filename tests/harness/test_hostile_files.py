@@ -11,6 +11,7 @@ import gzip
 import json
 import os
 
+import numpy as np
 import pytest
 import trimesh
 
@@ -259,3 +260,47 @@ def test_camera_json_declaring_a_huge_image_is_one_line(tmp_path, capsys):
     line = one_error(capsys, "reconstruct", "hull1v", "--image", tmp_path / "i.png", "--camera", tmp_path / "c.json",
                      "--out", tmp_path / "o")
     assert "c.json" in line and "pixel" in line
+
+
+# ---- the remaining stated bounds ---------------------------------------------------------------------
+def test_onnx_output_grid_times_upsample_is_bounded(tmp_path, monkeypatch):
+    from svrbench.methods.learned import onnx_method
+    from svrbench.methods.registry import get_method
+
+    monkeypatch.setattr(onnx_method, "MAX_GRID_SIDE", 40)  # the shipped model: 32^3 x upsample 2 = 64 a side
+    m = get_method("occnet-procedural-ours")
+    out = np.zeros((32, 32, 32), np.float32)
+    with pytest.raises(InputError, match=r"x upsample 2 is over 40 cells a side"):
+        m.mesh_model_frame(out)
+
+
+def test_onnx_model_over_the_size_bound_is_refused(tmp_path, monkeypatch):
+    from svrbench.bench.core import inputs
+    from svrbench.methods.registry import get_method
+
+    (tmp_path / "m.onnx").write_bytes(b"\0" * 2048)
+    monkeypatch.setattr(inputs, "MAX_MODEL_BYTES", 1024)
+    with pytest.raises(InputError, match="m.onnx: is 2048 bytes, over the 1024-byte limit"):
+        get_method("onnx", spec=str(_onnx_spec(tmp_path)))
+
+
+@pytest.mark.parametrize("size", [0, 5000, 1.5, True])
+def test_onnx_segmenter_size_is_bounded(tmp_path, size):
+    from svrbench.bench.cli.app.segment import make_segmenter
+
+    (tmp_path / "seg.onnx").write_bytes(b"x")
+    with pytest.raises(InputError, match="segmenter onnx size"):
+        make_segmenter("onnx", path=str(tmp_path / "seg.onnx"), size=size)
+
+
+def test_record_over_the_json_bound_is_a_miss_not_read(tmp_path, monkeypatch):
+    from svrbench.bench.core import inputs
+    from svrbench.bench.harness.store import read_json_at
+
+    p = tmp_path / "record.json"
+    p.write_text(json.dumps({"schema": 4, "pad": "x" * 5000}))
+    assert read_json_at(p)["schema"] == 4
+    monkeypatch.setattr(inputs, "MAX_JSON_BYTES", 1000)
+    assert read_json_at(p) is None
+    os.mkfifo(tmp_path / "fifo.json")
+    assert read_json_at(tmp_path / "fifo.json") is None

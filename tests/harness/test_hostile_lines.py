@@ -81,3 +81,41 @@ def test_app_metrics_nan_and_inf_are_text():
 
     assert [_metric_json(v) for v in (None, float("nan"), float("inf"), -float("inf"), 1.5)] == \
         ["null", "nan", "inf", "-inf", 1.5]
+
+
+def test_names_that_are_not_utf8_or_carry_control_characters_run(tmp_path, capsys):
+    cfg, out = write_run(tmp_path, '[[methods]]\nid = "oracle"\n', items=("ball",))
+    ball(tmp_path / "meshes" / os.fsdecode(b"caf\xe9.ply"))  # a Latin-1 file name: not UTF-8
+    ball(tmp_path / "meshes" / "esc\x1b[31mred.ply")
+    ball(tmp_path / "meshes" / "new\nline.ply")
+    rc, _, err = cli(capsys, "run", cfg, "--inline")  # with progress lines
+    assert rc == 0
+    recs = records(out)
+    assert {k[2] for k in recs} == {"ball", "caf\\xe9", "esc\x1b[31mred", "new\nline"}
+    assert all(r["status"] == "ok" for r in recs.values()), {k: r.get("error") for k, r in recs.items()}
+    printed = "\n".join(err)
+    assert "\x1b" not in printed and "esc\\x1b[31mred" in printed and "new line" in printed
+
+
+def test_html_in_a_label_is_text_in_main_md(tmp_path, capsys):
+    cfg, out = write_run(tmp_path, '[[methods]]\nid = "oracle"\nlabel = "<img src=x onerror=alert(1)>|x"\n',
+                         items=("ball",))
+    assert cli(capsys, "run", cfg, "--quiet", "--inline")[0] == 0
+    assert cli(capsys, "table", out, "--paper", "none")[0] == 0
+    md = (out / "tables" / "main.md").read_text()
+    assert "<img" not in md and "&lt;img src=x onerror=alert(1)&gt;\\|x" in md
+
+
+def test_nan_and_reasonless_null_metrics_read_as_such():
+    from svrbench.reports.run import Row
+    from svrbench.reports.site import value_text
+
+    import dataclasses
+
+    fields = {f.name for f in dataclasses.fields(Row)}
+    base = {k: None for k in fields}
+    base.update(method="m", item="i", protocol="p", status="ok", skipped={},
+                metrics={"chamfer_l1": float("nan"), "fscore@0.05": None})
+    row = Row(**{k: v for k, v in base.items() if k in fields})
+    assert value_text(row, "chamfer_l1") == "nan"
+    assert value_text(row, "fscore@0.05") == "null (no reason given)"
