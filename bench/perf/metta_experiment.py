@@ -58,6 +58,7 @@ def main(argv=None) -> int:
                     help="init option (TOML value syntax), e.g. d_azim=10 for gt-perturbed; repeatable")
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                     help="preset override (TOML value syntax), repeatable")
+    ap.add_argument("--no-export", action="store_true", help="write the adapted mesh as GLB only (no UV texture)")
     ap.add_argument("--work", default="/tmp/metta-experiment")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
@@ -72,7 +73,7 @@ def main(argv=None) -> int:
     work = Path(a.work) / a.dataset / a.variant / a.init / (it.id + "".join(f"_{x}" for x in a.set + a.init_opt))
     overrides = {k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in a.set)}
     init_opts = {k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in a.init_opt)}
-    m = MettaMethod(id=a.variant, preset=a.preset, init=a.init, iterations=a.iterations, export_obj=True,
+    m = MettaMethod(id=a.variant, preset=a.preset, init=a.init, iterations=a.iterations, export_obj=not a.no_export,
                     overrides=overrides, init_options=init_opts)
     ctx = MethodContext(seed=0, gt_path=it.gt_path, gt_frame=it.gt_frame, options={"item_id": it.id})
     prot = _protocol()
@@ -94,6 +95,8 @@ def main(argv=None) -> int:
                    stopped=mt["stopped"], fit=mt["fit"], init_camera=mt["init_camera"], camera=mt["camera"],
                    gt_camera={"elevation": view.camera.elevation, "azimuth": view.camera.azimuth,
                               "radius": view.camera.radius},
+                   radius_pre=mt["radius_pre"], foam_restarts=mt["foam_restarts"],
+                   trace_camera=[[t["iteration"], t["camera"]["elevation"], t["camera"]["azimuth"]] for t in mt["trace"]],
                    mesh=str(rec.mesh_path), adapted_scores=_scores(rec.mesh_path, it.gt_path, it.gt_frame, prot),
                    trace_scores=[{"label": t.label, "elapsed_s": t.elapsed_s,
                                   **_scores(t.mesh_path, it.gt_path, it.gt_frame, prot)} for t in rec.trace])

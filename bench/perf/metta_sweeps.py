@@ -14,6 +14,10 @@ so an interrupted sweep resumes):
 - ``iters``: error against run time: 50, 100, 200, 400, 1000 iterations at tet grids 24 and 32.
 - ``calib-lr``: does self-calibration recover the perturbation with a larger camera step? chair_00,
   d = -10, 10, ``camera.lr_deg`` 0.3 and 1.0 (the preset's 0.1 is in ``table1``).
+- ``calib``: issue 28's Table 1 analogue on 6 objects that are not bodies of revolution (a body of
+  revolution cannot show an azimuth error), 3 synthetic and 3 shared GSO ones, d in -15, -10, 10, 15 and
+  the d = 0 reference, with the stage-1 angle calibration (``camera.pre_lr_deg = 0.5``) ("new") and the
+  preset without it ("old"; d = -15 and +10 first, so a cut-short sweep still has both signs and sizes).
 (The out-of-distribution repair on the GSO objects runs through the harness: ``bench/configs/metta_gso.toml``.)
 
 Every job fixes the iteration count and switches the time budget off (``optim.time_budget_s = 0``)
@@ -39,11 +43,17 @@ T1_ITEMS = [("synthetic", "chair_00"), ("gso", "My_First_Rolling_Lion")]
 INIT_ITEMS = [("synthetic", "chair_00"), ("gso", "Cole_Hardware_Mug_Classic_Blue")]
 ITER_ITEM = ("synthetic", "table_00")
 PERTURBATIONS = (-15, -10, -5, 5, 10, 15)
+CALIB_ITEMS = [("synthetic", "chair_00"), ("synthetic", "table_01"), ("synthetic", "toy_vehicle_00"),
+               ("gso", "My_First_Rolling_Lion"), ("gso", "Air_Hogs_Wind_Flyers_Set_Airplane_Red"),
+               ("gso", "Weisshai_Great_White_Shark")]
+CALIB_NEW = ("camera.pre_lr_deg=0.5",)
 NO_BUDGET = ["--set", "optim.time_budget_s=0"]
 
 
-def _job(tag, dataset, item, variant=VARIANT, init="hull1v", sets=(), init_opts=(), iterations=None):
+def _job(tag, dataset, item, variant=VARIANT, init="hull1v", sets=(), init_opts=(), iterations=None, export=True):
     argv = ["--tag", tag, "--dataset", dataset, "--item", item, "--variant", variant, "--init", init, *NO_BUDGET]
+    if not export:
+        argv += ["--no-export"]
     if dataset == "gso":
         argv += ["--root", str(SHARED_DATA / "gso")]
     for s in sets:
@@ -65,6 +75,14 @@ def jobs(sweep: str) -> list[tuple[str, list[str]]]:
                 out.append(_job(f"{item}|d={d}|calib", ds, item, init="gt-perturbed", init_opts=opts))
                 out.append(_job(f"{item}|d={d}|nocalib", ds, item, init="gt-perturbed", init_opts=opts,
                                 sets=("camera.lr_deg=0.0",)))
+    elif sweep == "calib":
+        order = [("new", -15), ("new", 10), ("new", 0), ("old", 0), ("old", -15), ("old", 10),
+                 ("new", -10), ("new", 15), ("old", -10), ("old", 15)]
+        for which, d in order:
+            for ds, item in CALIB_ITEMS:
+                opts = (f"d_elev={d}", f"d_azim={d}")
+                out.append(_job(f"{item}|d={d}|{which}", ds, item, init="gt-perturbed", init_opts=opts,
+                                sets=CALIB_NEW if which == "new" else (), export=False))
     elif sweep == "calib-lr":
         for d in (-10, 10):
             for lr in (0.3, 1.0):
@@ -84,7 +102,7 @@ def jobs(sweep: str) -> list[tuple[str, list[str]]]:
                 out.append(_job(f"{item}|grid={res}|iters={n}", ds, item, sets=(f"grid.resolution={res}",),
                                 iterations=n))
     else:
-        raise SystemExit(f"unknown sweep {sweep!r}: table1, calib-lr, init, iters")
+        raise SystemExit(f"unknown sweep {sweep!r}: table1, calib, calib-lr, init, iters")
     return out
 
 
@@ -114,7 +132,7 @@ def run(sweep: str, out: Path, parallel: int, threads: int) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("sweep", help="table1 | calib-lr | init | iters | summarise")
+    ap.add_argument("sweep", help="table1 | calib | calib-lr | init | iters | summarise")
     ap.add_argument("what", nargs="?", help="for summarise: the sweep")
     ap.add_argument("-j", "--parallel", type=int, default=1)
     ap.add_argument("--threads", type=int, default=1)

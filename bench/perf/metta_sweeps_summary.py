@@ -103,5 +103,46 @@ def iters(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def calib(rows: list[dict]) -> str:
+    """Issue 28's Table 1 analogue: per object and variant ("old": the preset; "new": stage-1 angles), over
+    the perturbed runs: view error init -> final and the share recovered, consistency with the same
+    variant's d = 0 result, F@0.05 against the GT; then the mean view error against iterations."""
+    prot = _protocol()
+    by = {r["tag"]: r for r in rows if r.get("status") == "ok"}
+    items = list(dict.fromkeys(t.split("|")[0] for t in by))
+    lines = ["| object | variant | n | view error init -> final (deg) | recovered | CD-L1 vs d=0 result "
+             "| F@0.05 vs d=0 result | F@0.05 vs GT (d=0 run) |", "|---|---|---|---|---|---|---|---|"]
+    allrec: dict = {"old": [], "new": []}
+    curves: dict = {"old": {}, "new": {}}
+    for item in items:
+        for mode in ("old", "new"):
+            ref = by.get(f"{item}|d=0|{mode}")
+            rs = [r for t, r in by.items() if t.startswith(item + "|") and t.endswith("|" + mode) and "|d=0|" not in t]
+            if not rs:
+                continue
+            e0, e1 = [_init_view_err(r) for r in rs], [_view_err(r) for r in rs]
+            rec = [1 - b / a for a, b in zip(e0, e1)]
+            allrec[mode] += rec
+            for r in rs:
+                for it, el, az in r.get("trace_camera", []):
+                    curves[mode].setdefault(it, []).append(_angle_err({"elevation": el, "azimuth": az}, r["gt_camera"]))
+            cons = [_scores(r["mesh"], ref["mesh"], "y-up", prot) for r in rs] if ref else []
+            c = (f"{_mean([x['chamfer_l1'] for x in cons]):.4f} | {_mean([x['f005'] for x in cons]):.1f}" if cons
+                 else "- | -")
+            gt = _mean([r["adapted_scores"]["f005"] for r in rs])
+            gt0 = f" ({ref['adapted_scores']['f005']:.1f})" if ref else ""
+            lines.append(f"| {item} | {mode} | {len(rs)} | {_mean(e0):.1f} -> {_mean(e1):.1f} | {100 * _mean(rec):.0f} % "
+                         f"| {c} | {gt:.1f}{gt0} |")
+    for mode in ("old", "new"):
+        if allrec[mode]:
+            lines.append(f"| **all** | {mode} | {len(allrec[mode])} | | **{100 * _mean(allrec[mode]):.0f} %** | | | |")
+    lines += ["", "| iteration | " + " | ".join(m for m in ("old", "new") if curves[m]) + " |", "|---|---|---|"]
+    its = sorted(set(curves["old"]) | set(curves["new"]))
+    for it in its:
+        lines.append(f"| {it} | " + " | ".join(f"{_mean(curves[m].get(it, [])):.1f}" for m in ("old", "new")
+                                                 if curves[m]) + " |")
+    return "\n".join(lines)
+
+
 def summarise(sweep: str, path: Path) -> str:
-    return {"table1": table1, "calib-lr": calib_lr, "init": init, "iters": iters}[sweep](_rows(path))
+    return {"table1": table1, "calib": calib, "calib-lr": calib_lr, "init": init, "iters": iters}[sweep](_rows(path))

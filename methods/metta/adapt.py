@@ -154,7 +154,8 @@ def _restore(state: dict, modules: dict, generator) -> None:
 
 
 def pre_optimise_radius(scene: Scene, ref_mask: torch.Tensor, cfg: dict) -> dict:
-    """Stage 1 (official ``train_cam.py``): radius only, L1 mask loss, geometry frozen."""
+    """Stage 1 (official ``train_cam.py``): radius (and, with ``camera.pre_lr_deg`` > 0, elevation and
+    azimuth: the official ``optim_location`` branch), L1 mask loss, geometry frozen."""
     from .render import rasterize
     from .vcam import optimise_radius
 
@@ -168,25 +169,37 @@ def pre_optimise_radius(scene: Scene, ref_mask: torch.Tensor, cfg: dict) -> dict
     res = c["pre_res"]
     target = torch.nn.functional.interpolate(ref_mask[None, None].float(), size=(res, res), mode="area")[0, 0]
     out = optimise_radius(scene.vcam, lambda cam: rasterize(verts, faces, cam, res).mask, (target > 0.5).float(),
-                          iters=c["pre_iters"], lr=c["pre_lr"], window=c["pre_window"])
-    if not math.isfinite(out["radius"]):
-        raise MethodFailed("metta: the radius pre-optimisation diverged (non-finite radius)")
-    return {"radius": out["radius"], "iters": out["iters"], "first_loss": out["losses"][0],
-            "last_loss": out["losses"][-1]}
+                          iters=c["pre_iters"], lr=c["pre_lr"], window=c["pre_window"],
+                          angle_lr=float(c.get("pre_lr_deg", 0.0)))
+    if not all(math.isfinite(out.get(k, 0.0)) for k in ("radius", "elevation", "azimuth")):
+        raise MethodFailed("metta: the camera pre-optimisation diverged (non-finite radius or angle)")
+    return {k: out[k] for k in ("radius", "elevation", "azimuth") if k in out} | {
+        "iters": out["iters"], "first_loss": out["losses"][0], "last_loss": out["losses"][-1]}
 
 
 def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_space: str, prior,
           cfg: dict, snapshot: Callable[[int, np.ndarray, np.ndarray], str] | None = None,
-          generator: torch.Generator | None = None, t_origin: float | None = None) -> AdaptResult:
+          generator: torch.Generator | None = None, t_origin: float | None = None,
+          probe: Callable[[int, dict, dict, tuple], None] | None = None) -> AdaptResult:
     """Stage 2, the joint optimisation (module docstring). ``ref_rgb`` (H,W,3) and ``ref_mask``
     (H,W) at ``optim.render_res``; ``snapshot(it, verts_n, faces)`` writes a trace mesh, returns its path.
     ``optim.time_budget_s`` (0 = none) is counted from ``t_origin`` (``time.perf_counter()`` at the
-    method's start; default: now), so the whole object, not only this loop, stays within it."""
+    method's start; default: now), so the whole object, not only this loop, stays within it.
+    ``probe(it, terms, weights, (sdf, verts, faces))`` (diagnostics, ``bench/perf``): called each
+    iteration before the backward pass with the unweighted loss tensors (their graphs alive) and weights."""
     o, c = cfg["optim"], cfg["camera"]
     w = LossWeights.from_mapping(cfg["losses"])
     n_iter, size = int(o["iterations"]), int(o["render_res"])
     wd = o["weight_decay"]
-    opt_geo = torch.optim.AdamW(scene.geometry.parameters(), lr=o["geo_lr"], weight_decay=wd)
+    # The geometry head (the MLP shared by every grid vertex) may take a smaller step than the hash table
+    # (``optim.geo_head_lr_factor``, svrbench, not official; 1 = one step for both, the official AdamW group):
+    # Adam moves every head weight by about its step whatever the gradient, which shifts the SDF everywhere.
+    head_f = float(o.get("geo_head_lr_factor", 1.0))
+    opt_geo = torch.optim.AdamW([{"params": list(scene.geometry.encoding.parameters()), "scale": 1.0},
+                                 {"params": list(scene.geometry.head.parameters()), "scale": head_f}],
+                                lr=o["geo_lr"], weight_decay=wd)
+    for g in opt_geo.param_groups:
+        g["lr"] = o["geo_lr"] * g["scale"]
     opt_tex = torch.optim.AdamW(scene.texture.parameters(), lr=o["tex_lr"], weight_decay=wd)
     vc = scene.vcam
     cam_groups = [{"params": [vc.elevation, vc.azimuth], "lr": c["lr_deg"]}]
@@ -231,7 +244,7 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
         while it < n_iter:
             if it == drop_at:
                 for g in opt_geo.param_groups:
-                    g["lr"] = o["geo_lr"] * geo_scale * o["geo_lr_drop"]
+                    g["lr"] = o["geo_lr"] * g["scale"] * geo_scale * o["geo_lr_drop"]
             current = scene.surface()
             sdf, verts, faces = current
             if faces.shape[0] == 0:
@@ -246,7 +259,7 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
                 _restore(start, modules, generator)
                 geo_scale *= lr_factor
                 for g in opt_geo.param_groups:
-                    g["lr"] = o["geo_lr"] * geo_scale
+                    g["lr"] = o["geo_lr"] * g["scale"] * geo_scale
                 res.restarts.append({"iteration": it, "faces": int(faces.shape[0]),
                                      "geo_lr": float(opt_geo.param_groups[0]["lr"])})
                 res.trace, it, bad = [], 0, 0
@@ -275,6 +288,8 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
                 bar.step(str(it), n=max(it - bar.done, 0))  # replayed iterations count once
                 continue
             bad = 0
+            if probe is not None:
+                probe(it, terms, weights, current)
             total.backward()
             for g in groups:
                 gs = [p for p in g if p.grad is not None]

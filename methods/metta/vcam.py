@@ -155,28 +155,40 @@ def zero123_embedding(d_polar_deg, d_azim_deg, d_radius) -> Tensor:
 
 
 def optimise_radius(vcam: VirtualCamera, render_mask: Callable[[CameraTensors], Tensor], target_mask: Tensor,
-                    iters: int = 5000, lr: float = 5e-3, window: int = 500) -> dict:
+                    iters: int = 5000, lr: float = 5e-3, window: int = 500, angle_lr: float = 0.0) -> dict:
     """Stage 1 of the official code (``utils/train_cam.py``): learn only ``vcam.radius`` with an L1
     loss between ``render_mask(vcam())`` (H,W soft coverage) and ``target_mask`` (H,W, 0/1), AdamW
     (lr 5e-3, default weight decay), batch 1. Early stop: every ``window`` iterations the summed loss
     of the last window is compared with the previous window's; stop when it went up.
-    Returns {"radius", "iters", "losses"}; the other parameters keep their ``requires_grad``."""
+    ``angle_lr`` > 0 (degrees a step) also learns elevation and azimuth, as the official
+    ``optim_location`` branch of the same stage does (off by default there), without weight decay
+    (AdamW's decay would pull angles in degrees toward 0), the step decayed by a cosine to 0.05x over
+    ``iters`` so the angles settle instead of oscillating at the last step.
+    Returns {"radius", "iters", "losses"} (and "elevation", "azimuth" when learned); the other
+    parameters keep their ``requires_grad``."""
     flags = {n: p.requires_grad for n, p in vcam.named_parameters()}
+    learn = ("radius", "elevation", "azimuth") if angle_lr > 0 else ("radius",)
     for n, p in vcam.named_parameters():
-        p.requires_grad_(n == "radius")
-    opt = torch.optim.AdamW([vcam.radius], lr=lr)
+        p.requires_grad_(n in learn)
+    groups = [{"params": [vcam.radius], "lr": lr}]
+    if angle_lr > 0:
+        groups.append({"params": [vcam.elevation, vcam.azimuth], "lr": angle_lr, "weight_decay": 0.0})
+    opt = torch.optim.AdamW(groups, lr=lr)
     target = target_mask.to(vcam.radius.dtype)
     losses: list[float] = []
     prev, cur = math.inf, 0.0
     it = 0
     try:
         for it in range(iters):
+            if angle_lr > 0:
+                opt.param_groups[1]["lr"] = angle_lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * it / max(iters, 1))))
             opt.zero_grad()
             loss = (render_mask(vcam()) - target).abs().mean()
             loss.backward()
             opt.step()
             with torch.no_grad():
                 vcam.radius.clamp_(min=1e-3)
+                vcam.elevation.clamp_(-89.0, 89.0)
             losses.append(loss.item())
             cur += losses[-1]
             if it != 0 and it % window == 0:
@@ -186,7 +198,10 @@ def optimise_radius(vcam: VirtualCamera, render_mask: Callable[[CameraTensors], 
     finally:
         for n, p in vcam.named_parameters():
             p.requires_grad_(flags[n])
-    return {"radius": vcam.radius.item(), "iters": it + 1, "losses": losses}
+    out = {"radius": vcam.radius.item(), "iters": it + 1, "losses": losses}
+    if angle_lr > 0:
+        out.update(elevation=vcam.elevation.item(), azimuth=vcam.azimuth.item())
+    return out
 
 
 __all__ = ["CameraTensors", "VirtualCamera", "as_camera_tensors", "pose_tensors", "relative", "wrap180",

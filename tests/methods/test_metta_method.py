@@ -359,3 +359,34 @@ def test_foam_restarts_the_adaptation_with_a_smaller_step(sphere_item, tmp_path,
     _finite_result(smaller)
     with pytest.raises(MethodFailed, match=r"surface exploded at iteration 12 \(\d+ faces, [\d.]+x the first"):
         run("off", 13, **{"optim.foam_retries": 0})
+
+
+@pytest.mark.parametrize("factor", [1.0, 0.1])
+def test_geometry_head_takes_its_own_step(factor):
+    """Issue 28's foam cause: Adam moves every weight of the geometry head (the MLP every grid vertex
+    shares) by about the step whatever its gradient, shifting the SDF everywhere. With
+    ``optim.geo_head_lr_factor`` the head's first step is that factor of the hash table's (Adam's first
+    step is exactly the learning rate per entry), and 1 keeps the single official step."""
+    import trimesh
+
+    from svrbench.methods.metta.adapt import adapt, build_scene
+    from svrbench.methods.metta.config import apply_overrides, load_preset
+    from svrbench.methods.metta.fit import fit_sdf
+    from svrbench.methods.metta.vcam import VirtualCamera
+
+    lr = 0.05
+    cfg = apply_overrides(load_preset("cpu"), {**TINY, "optim.iterations": 1, "optim.geo_lr": lr,
+                                               "optim.geo_head_lr_factor": factor, "optim.weight_decay": 0.0,
+                                               "optim.geo_schedule": 1.0})
+    scene = build_scene(cfg, VirtualCamera(20.0, 30.0, 3.0, 45.0))
+    m = trimesh.creation.icosphere(2, radius=0.6)
+    fit_sdf(scene.geometry, scene.grid.vertices, np.asarray(m.vertices), np.asarray(m.faces), 30, 1e-2, 4096, 500, 0)
+    head0 = [p.detach().clone() for p in scene.geometry.head.parameters()]
+    table0 = scene.geometry.encoding.embeddings.detach().clone()
+    ref = torch.zeros(32, 32)
+    ref[8:24, 8:24] = 1.0
+    adapt(scene, torch.ones(32, 32, 3) * 0.5, ref, "srgb", None, cfg)
+    head_step = max(float((p.detach() - q).abs().max()) for p, q in zip(scene.geometry.head.parameters(), head0))
+    table_step = float((scene.geometry.encoding.embeddings.detach() - table0).abs().max())
+    assert table_step == pytest.approx(lr, rel=1e-3)
+    assert head_step == pytest.approx(lr * factor, rel=1e-3)

@@ -216,6 +216,22 @@ def test_radius_preoptimisation():
     assert abs(out["radius"] - 2.5) < 0.05 and vc.elevation.requires_grad
 
 
+def test_stage1_angle_calibration_recovers_a_perturbed_viewpoint():
+    """Issue 28: the shape frozen, stage 1 with ``angle_lr`` > 0 brings a 12-degree error in
+    elevation and azimuth back to the mask's camera (a sign error or a vanishing gradient fails it);
+    with ``angle_lr`` 0 the angles do not move (the official default: radius only)."""
+    v, f = _asym()
+    tgt = rasterize(v, f, Camera(20, 40, 2.6, 45, 48, 48), 48).mask.detach()
+    vc = VirtualCamera(32, 52, 2.6, 45, dtype=D)
+    out = optimise_radius(vc, lambda c: rasterize(v, f, c, 48).mask, tgt, iters=60, lr=1e-2, window=20, angle_lr=0.5)
+    err0, err1 = math.hypot(12, 12), math.hypot(out["elevation"] - 20, out["azimuth"] - 40)
+    assert err1 < 0.25 * err0, (out["elevation"], out["azimuth"])
+    assert abs(out["radius"] - 2.6) < 0.1
+    vc2 = VirtualCamera(32, 52, 2.6, 45, dtype=D)
+    out2 = optimise_radius(vc2, lambda c: rasterize(v, f, c, 48).mask, tgt, iters=10, lr=1e-2, window=20)
+    assert (vc2.elevation.item(), vc2.azimuth.item()) == (32.0, 52.0) and "elevation" not in out2
+
+
 # --- GGX ---------------------------------------------------------------------------------------------------
 
 def test_ggx_distribution_is_normalised():
