@@ -46,6 +46,7 @@ class Row:
     dataset: str | None = None
     approximate: bool = False
     paper: str | None = None
+    protocol_version: int | None = None
     trace: tuple[TracePoint, ...] = ()
     aligned: bool = False  # the record carries an alignment (the protocol aligned this cell)
     converged: bool | None = None  # alignment.converged; None: the record does not say
@@ -174,6 +175,7 @@ def parse_record(data: object, path: Path) -> Row:
         dataset=rec.item.get("dataset") if isinstance(rec.item.get("dataset"), str) else None,
         approximate=bool(rec.protocol.get("approximate", False)),
         paper=rec.protocol.get("paper") if isinstance(rec.protocol.get("paper"), str) else None,
+        protocol_version=rec.protocol.get("version") if isinstance(rec.protocol.get("version"), int) else None,
         trace=_trace(list(rec.trace)),
         aligned=alignment is not None, converged=_flag(alignment, "converged"), on_bound=_flag(alignment, "on_bound"),
         frame_plausible=_flag(rec.notes.get("frame_check") if isinstance(rec.notes, Mapping) else None, "plausible"),
