@@ -145,7 +145,7 @@ class ImportedMethod:
 
         p = self.preset
         return MethodInfo(id="imported", version=f"{p.id}@{p.commit[:12]} imported", needs=("camera",),
-                          output_frame=p.frame().spec(), resources={"gpu": 0},
+                          output_frame=p.frame().spec(), resources={"gpu": 0}, placement=p.frame().placement,
                           description=f"{p.name} outputs imported from {self.index.get('source')}")
 
     def reconstruct(self, view, workdir, context=None):
@@ -162,6 +162,7 @@ class ImportedMethod:
         az = view.camera.azimuth if getattr(view, "camera", None) is not None else None
         meta = {"preset": self.preset.id, "commit": self.preset.commit, "output": entry["output"],
                 "format": entry["format"], "index": str(self.path),
+                "placement": fr.placement,
                 "frame": {"status": fr.status, "view_aligned": fr.view_aligned,
                           "input_azimuth_applied_deg": az if fr.view_aligned else None}}
         if entry.get("point_output"):
