@@ -198,11 +198,11 @@ def _left(before: set[int]) -> set[int]:
 
 
 def _other_session(folder: str, name: str) -> bool:
-    """``pytest-N`` in pytest's per-user temporary root: another pytest session started meanwhile (a
-    machine shared by several test runs), not a write of this case."""
+    """``pytest-N`` (or ``garbage-<uuid>``, an old one being removed) in pytest's per-user temporary root:
+    another pytest session started meanwhile on a machine shared by several test runs, not this case."""
     import re
 
-    return Path(folder).name.startswith("pytest-of-") and re.fullmatch(r"pytest-\d+", name) is not None
+    return Path(folder).name.startswith("pytest-of-") and re.fullmatch(r"pytest-\d+|garbage-[0-9a-f-]+", name) is not None
 
 
 def _listings(tmp_path: Path) -> dict[str, set[str]]:
