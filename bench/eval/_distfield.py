@@ -24,33 +24,31 @@ class NearestField:
     grid of about ``cells`` voxels along its longest side (never finer than ``tau / 8``); ``normals`` (N,3)
     (optional) travel with the points, for point-to-plane residuals."""
 
-    def __init__(self, points: np.ndarray, tau: float, cells: int = MAX_CELLS, normals: np.ndarray | None = None):
-        from scipy import ndimage
-
+    def __init__(self, points: np.ndarray, tau: float, cells: int = MAX_CELLS, normals: np.ndarray | None = None,
+                 state: dict | None = None):
+        """``state``: the :meth:`state` of a field built earlier from the same points, tau and cells (a cache
+        entry); nothing is rebuilt."""
         p = np.ascontiguousarray(points, dtype=np.float64)
         self.tau = float(tau)
-        lo, hi = p.min(0) - self.tau, p.max(0) + self.tau
-        h = max(float((hi - lo).max()) / cells, self.tau / MIN_CELLS_PER_TAU)
-        self.h, self.origin = h, lo
-        self.shape = tuple(int(v) for v in np.floor((hi - lo) / h).astype(np.int64) + 1)
-        cell = np.clip(np.floor((p - lo) / h).astype(np.int64), 0, np.array(self.shape) - 1)
-        flat = np.ravel_multi_index(cell.T, self.shape)
-        centre = lo + (cell + 0.5) * h
-        # per occupied voxel, the point nearest to its centre: sort by (voxel, distance to centre)
-        order = np.lexsort((np.einsum("ij,ij->i", p - centre, p - centre), flat))
-        first = np.ones(len(order), dtype=bool)
-        first[1:] = flat[order[1:]] != flat[order[:-1]]
-        rep = np.full(int(np.prod(self.shape)), -1, dtype=np.int64)
-        rep[flat[order[first]]] = order[first]
-        empty = (rep < 0).reshape(self.shape)
-        near = ndimage.distance_transform_edt(empty, return_distances=False, return_indices=True)
-        self._rep = rep[np.ravel_multi_index(tuple(near.reshape(3, -1)), self.shape)].astype(np.int32)
+        if state is None:
+            state = _build(p, self.tau, cells)
+        self.h, self.origin = float(state["h"]), np.asarray(state["origin"], dtype=np.float64)
+        self.shape = tuple(int(v) for v in state["shape"])
+        self._rep = np.asarray(state["rep"], dtype=np.int32)
+        if self._rep.shape != (int(np.prod(self.shape)),) or (len(p) and not 0 <= self._rep.min() <= self._rep.max() < len(p)):
+            raise ValueError("NearestField: a state that does not fit the points")
         self.points = p
         self.normals = None if normals is None else np.ascontiguousarray(normals, dtype=np.float64)
-        self._inv_h = 1.0 / h
-        self._shift = lo * self._inv_h
+        self._inv_h = 1.0 / self.h
+        self._shift = self.origin * self._inv_h
         self._top = np.array(self.shape, dtype=np.float64) - 1.0
         self._strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], dtype=np.float64)
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The grid as arrays (``h``, ``origin``, ``shape``, ``rep``): with the same points and tau, the
+        ``state`` argument that rebuilds this field without the distance transform."""
+        return {"h": np.float64(self.h), "origin": self.origin, "shape": np.array(self.shape, dtype=np.int64),
+                "rep": self._rep}
 
     def nearest(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(distances (...,), indices (...,) into :attr:`points`) of the field's point for each query
@@ -69,3 +67,26 @@ class NearestField:
     def distances(self, q: np.ndarray) -> np.ndarray:
         """(M,) ``min(|q_i - p|, tau)`` for the field's point p of each query (M,3)."""
         return np.minimum(self.nearest(np.asarray(q, dtype=np.float64).reshape(-1, 3))[0], self.tau)
+
+
+def _build(p: np.ndarray, tau: float, cells: int) -> dict:
+    """The grid of :class:`NearestField` (its :meth:`~NearestField.state`): per voxel, the index of the point
+    nearest to the centre of the occupied voxel nearest to it."""
+    from scipy import ndimage
+
+    lo, hi = p.min(0) - tau, p.max(0) + tau
+    h = max(float((hi - lo).max()) / cells, tau / MIN_CELLS_PER_TAU)
+    shape = tuple(int(v) for v in np.floor((hi - lo) / h).astype(np.int64) + 1)
+    cell = np.clip(np.floor((p - lo) / h).astype(np.int64), 0, np.array(shape) - 1)
+    flat = np.ravel_multi_index(cell.T, shape)
+    centre = lo + (cell + 0.5) * h
+    # per occupied voxel, the point nearest to its centre: sort by (voxel, distance to centre)
+    order = np.lexsort((np.einsum("ij,ij->i", p - centre, p - centre), flat))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = flat[order[1:]] != flat[order[:-1]]
+    rep = np.full(int(np.prod(shape)), -1, dtype=np.int64)
+    rep[flat[order[first]]] = order[first]
+    empty = (rep < 0).reshape(shape)
+    near = ndimage.distance_transform_edt(empty, return_distances=False, return_indices=True)
+    rep = rep[np.ravel_multi_index(tuple(near.reshape(3, -1)), shape)].astype(np.int32)
+    return {"h": np.float64(h), "origin": lo, "shape": np.array(shape, dtype=np.int64), "rep": rep}

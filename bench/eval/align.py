@@ -25,9 +25,9 @@ The search (yaw and so3):
    ``coarse_points`` query points, with correspondences from voxel nearest-point fields of the
    ``final_points`` sets (:mod:`._distfield`), ranked on ``medium_points`` points;
 5. the ``refine_k`` best distinct basins (within ``refine_margin`` points of the best) refined on the medium
-   points and compared there with exact distances; the best two refined on all points and compared exactly on
-   them, by the criterion the metrics then report; the winner's last ICP steps use exact correspondences (kept
-   only if they do not lose the criterion).
+   points and compared there on the fields, by the criterion the metrics then report; the best one's last ICP
+   steps use exact correspondences on the coarse points (kept only if they do not lose the criterion on the
+   medium points, exact distances); its objective is the criterion on all points, exact.
 
 Criteria (``criterion``, at ``inlier_threshold``): ``fscore`` (two-sided F, the default); ``inliers`` (the
 fraction of predicted points near the GT: One-2-3-45's "most inliers", one-sided, so a prediction shrunk onto
@@ -36,11 +36,13 @@ Chamfer-L2 at ``icp_threshold``, as a score in percent).
 
 The certificate (``Alignment``): ``objective`` (percent: the criterion on all points at the stored transform,
 exact distances), ``search_objective`` / ``dense_objective`` (the best of the regular starts and of the denser
-check, on the fields), ``basin_gap`` (the objective less the other finalist's, or None), ``converged`` (the
+check, on the fields), ``basin_gap`` (the best refined basin's score less the next one's, medium points on
+the fields, or None), ``converged`` (the
 denser check did not beat the search by more than ``certify_tol`` points; the better one is kept either way).
 
 The GT side (subsamples and its field) depends only on the GT points and the settings, and is built once per
-process for all the predictions aligned to it (``eval.gtcache.memo``).
+process for all the predictions aligned to it (``eval.gtcache.memo``) and kept on disk for other workers and
+later runs (``eval.gtcache.disk_arrays``: about 130 kB a GT).
 
 Transforms act on the prediction: ``x' = matrix @ [x, 1] = scale * rotation @ x + translation``, in the
 units of the (normalised) inputs. Deterministic for a given ``seed``.
@@ -49,6 +51,7 @@ units of the (normalised) inputs. Deterministic for a given ``seed``.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
@@ -63,6 +66,7 @@ from svrbench.bench.eval.alignsettings import CRITERIA, MODES, AlignSettings, lo
 from svrbench.bench.eval.icp import angle_deg as _angle_deg, euler_rotation, so3_grid  # noqa: F401  (public here)
 from svrbench.metrics.nearest import NearestIndex
 
+_SELF = sys.modules[__name__]
 PRED_FIELD_CELLS = 64  # the prediction's field (built per cell); the GT's is ``field_cells`` (built once per GT)
 
 
@@ -173,9 +177,12 @@ def _diverse(order, mats: np.ndarray, k: int, s: "AlignSettings") -> list[int]:
 
 
 def _finish(matrix: np.ndarray, pred: np.ndarray, gt_tree, s: "AlignSettings", candidates: int, icp_runs: int,
-            **certificate) -> Alignment:
+            d: np.ndarray | None = None, **certificate) -> Alignment:
+    """The :class:`Alignment` of ``matrix``; ``d``: the exact distances of all ``pred`` points to the GT at
+    ``matrix`` where already known (else queried from ``gt_tree``)."""
     scale, rot, t, mirror, yaw = _ops.decompose(matrix)
-    d = gt_tree.distances(_ops.transform(matrix, pred))
+    if d is None:
+        d = gt_tree.distances(_ops.transform(matrix, pred))
     ro = lambda a: np.array(a, dtype=np.float64).copy()  # noqa: E731
     mats = [ro(rot), ro(t), ro(matrix)]
     for a in mats:
@@ -244,12 +251,12 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
     k = len(starts)
     search_objective = float(proxy[:k].max())
     dense_objective = float(proxy[k:].max()) if len(proxy) > k else search_objective
-    chosen, vals, best, runs = _refine_best(found, proxy, P, G, s, bounds)
+    chosen, objective, gap, runs, d_f = _refine_best(found, proxy, P, G, s, bounds)
     sc = _ops.scales_of(chosen[None])[0]
     return _finish(chosen, pred, gt_tree, s, n_cand + len(dense), n_sweep + len(every) + runs,
-                   objective=vals[best], search_objective=search_objective, dense_objective=dense_objective,
-                   basin_gap=vals[best] - max(v for i, v in enumerate(vals) if i != best) if len(vals) > 1 else None,
-                   converged=bool(dense_objective <= search_objective + s.certify_tol),
+                   d_f if len(P.final) == len(pred) else None,
+                   objective=objective, search_objective=search_objective, dense_objective=dense_objective,
+                   basin_gap=gap, converged=bool(dense_objective <= search_objective + s.certify_tol),
                    on_bound=bool(s.icp_scale and (sc <= bounds[0] * (1 + 1e-6) or sc >= bounds[1] * (1 - 1e-6))),
                    scale_reference=float(s0), scale_bounds=(float(bounds[0]), float(bounds[1])))
 
@@ -270,35 +277,34 @@ def _denser_neighbours(centres: np.ndarray, steps: list[np.ndarray], scales, mod
 
 
 def _refine_best(found: np.ndarray, proxy: np.ndarray, P: "_Side", G: "_Side", s: AlignSettings, bounds):
-    """(chosen (4,4), the finalists' exact scores, the index of the best, ICP starts run) from the search's
-    results ``found`` (K,4,4) and their field scores ``proxy``: the best distinct basins (a regular start
-    before a dense neighbour on equal values, within ``refine_margin`` of the best) refined on the medium
-    points and compared there exactly; the best :data:`FINALISTS` refined on all points and compared exactly on
-    them (what the metrics score); the winner's last :data:`EXACT_STEPS` steps with exact correspondences, kept
-    only where they do not lose the criterion."""
+    """(chosen (4,4), its exact score on all points, the basin gap, ICP starts run, the exact pred -> GT
+    distances of ``P.final`` at ``chosen``) from the search's results ``found`` (K,4,4) and their field scores
+    ``proxy``: the best distinct basins (a regular start before a dense neighbour on equal values, within
+    ``refine_margin`` of the best) refined on the medium points and compared there on the fields; the best one's
+    last :data:`EXACT_STEPS` steps with exact correspondences, kept only where they do not lose the criterion
+    on the medium points; then scored exactly on all points (what the metrics score)."""
     basins = _diverse(np.lexsort((np.arange(len(found)), -proxy)), found, s.refine_k, s)
     basins = [i for i in basins if proxy[i] >= proxy[basins[0]] - s.refine_margin]
     refined, _ = _ops.icp(found[basins], P.medium, G.medium, P.field, G.field, s.icp_threshold, s.icp_max_iter,
                           s.icp_scale, s.icp_tolerance, bounds)
+    medium = _ops.field_scores(s.criterion, refined, P.medium, G.medium, P.field, G.field, s.inlier_threshold,
+                               s.icp_threshold)
+    order = np.argsort(-medium, kind="stable")
+    best = int(order[0])
+    gap = float(medium[best] - medium[order[1]]) if len(order) > 1 else None
     pred_tree = NearestIndex(P.final)
-    medium = [_exact(m, P.medium, G.medium, pred_tree, G.tree, s) for m in refined]
-    finalists = [int(i) for i in np.argsort(-np.asarray(medium), kind="stable")[:FINALISTS]]
-    near, _ = _ops.icp(refined[finalists], P.final, G.final, P.field, G.field, s.icp_threshold, s.icp_max_iter,
-                       s.icp_scale, s.icp_tolerance, bounds)
-    vals = [_exact(m, P.final, G.final, pred_tree, G.tree, s) for m in near]
-    best = int(np.argmax(vals))
     exact_p = _ops.ExactNearest(pred_tree, P.field.normals)
     exact_g = _ops.ExactNearest(G.tree, G.field.normals)
-    final, _ = _ops.icp(near[best:best + 1], P.medium, G.medium, exact_p, exact_g, s.icp_threshold,
+    final, _ = _ops.icp(refined[best:best + 1], P.coarse, G.coarse, exact_p, exact_g, s.icp_threshold,
                         min(EXACT_STEPS, s.icp_max_iter), s.icp_scale, s.icp_tolerance, bounds)
-    polished = _exact(final[0], P.final, G.final, pred_tree, G.tree, s)
-    chosen = near[best]
-    if polished >= vals[best]:
-        chosen, vals[best] = final[0], polished
-    return chosen, vals, best, len(basins) + len(near) + 1
+    chosen = refined[best]
+    if (_exact(final[0], P.medium, G.medium, pred_tree, G.tree, s)[0]
+            >= _exact(chosen, P.medium, G.medium, pred_tree, G.tree, s)[0]):
+        chosen = final[0]
+    value, d_f = _exact(chosen, P.final, G.final, pred_tree, G.tree, s)
+    return chosen, value, gap, len(basins) + 1, d_f
 
 
-FINALISTS = 2  # basins refined on all points and compared exactly there
 EXACT_STEPS = 8  # ICP iterations with exact correspondences at the end (each queries every point both ways)
 
 
@@ -310,11 +316,12 @@ def _scale_search(pred: np.ndarray, gt: np.ndarray, s: AlignSettings) -> tuple[f
 
 
 def _exact(matrix: np.ndarray, pred: np.ndarray, gt: np.ndarray, pred_tree, gt_tree, s: AlignSettings):
-    """The criterion's score (percent) with exact nearest neighbours: ``pred`` transformed against
-    ``gt_tree``'s points, ``gt`` against ``pred_tree``'s points transformed."""
+    """(the criterion's score (percent), the distances (N,) of ``pred`` transformed to ``gt_tree``'s points)
+    with exact nearest neighbours: ``pred`` transformed against ``gt_tree``'s points, ``gt`` against
+    ``pred_tree``'s points transformed."""
     d_f = gt_tree.distances(_ops.transform(matrix, pred))
     d_b = pred_tree.distances(_ops.transform(np.linalg.inv(matrix), gt)) * _ops.scales_of(matrix[None])[0]
-    return float(_ops.score(s.criterion, d_f, d_b, s.inlier_threshold, s.icp_threshold))
+    return float(_ops.score(s.criterion, d_f, d_b, s.inlier_threshold, s.icp_threshold)), d_f
 
 
 @dataclass(frozen=True, eq=False)
@@ -331,31 +338,58 @@ class _Side:
     tree: Any = None  # the exact index of ``final`` (the GT side's; built once per GT)
 
 
-def _side(points: np.ndarray, normals, s: AlignSettings, tau: float, cells: int, stream: int) -> _Side:
+def _side(points: np.ndarray, normals, s: AlignSettings, tau: float, cells: int, stream: int,
+          cached: dict | None = None) -> _Side:
+    """One point set's :class:`_Side`; ``cached``: the :func:`_side_arrays` of an earlier build (nothing drawn
+    or transformed again)."""
+    z = cached if cached is not None else _side_arrays(points, s, tau, cells, stream)
+    final = points[z["final"]]
+    medium = final[z["medium"]]
+    coarse = medium[z["coarse"]]
+    sweep = coarse[z["sweep"]]
+    nrm = _ops.unit_normals(final, None if normals is None else np.asarray(normals, np.float64)[z["final"]])
+    field = NearestField(final, tau, cells, normals=nrm,
+                         state={k[6:]: v for k, v in z.items() if k.startswith("field_")})
+    return _Side(sweep, coarse, medium, final, field)
+
+
+def _side_arrays(points: np.ndarray, s: AlignSettings, tau: float, cells: int, stream: int) -> dict:
+    """The subsamples of a :class:`_Side` (``final`` indexes ``points``; ``medium`` indexes final, ``coarse``
+    medium, ``sweep`` coarse) and its field's grid (``field_*``)."""
     rng = np.random.default_rng([s.seed, stream])
-    i_final = _ops.subsample_index(len(points), s.final_points, rng)
-    final = points[i_final]
-    medium = _ops.subsample(final, s.medium_points, rng)
-    coarse = _ops.subsample(medium, s.coarse_points, rng)
-    sweep = _ops.subsample(coarse, s.sweep_points, rng)
-    nrm = _ops.unit_normals(final, None if normals is None else np.asarray(normals, np.float64)[i_final])
-    return _Side(sweep, coarse, medium, final, NearestField(final, tau, cells, normals=nrm))
+    out = {"final": _ops.subsample_index(len(points), s.final_points, rng)}
+    for name, prev, n in (("medium", "final", s.medium_points), ("coarse", "medium", s.coarse_points),
+                          ("sweep", "coarse", s.sweep_points)):
+        out[name] = _ops.subsample_index(len(out[prev]), n, rng)
+    state = NearestField(points[out["final"]], tau, cells).state()
+    return {**out, **{f"field_{k}": v for k, v in state.items()}}
+
+
+SIDE_ARRAYS = ("final", "medium", "coarse", "sweep", "field_h", "field_origin", "field_shape", "field_rep")
 
 
 def _gt_side(gt: np.ndarray, normals, s: AlignSettings, tau: float):
     """(GT side, exact index of all GT points): the same for every prediction aligned to this GT with these
-    settings, so built once per process (``eval.gtcache.memo``; the index is the distance metrics' own,
-    ``eval.gtcache.nn_index``)."""
-    from svrbench.bench.eval.gtcache import array_key, memo, nn_index
+    settings, so built once per process (``eval.gtcache.memo``) and its arrays kept on disk
+    (``eval.gtcache.disk_arrays``, keyed by the GT points, the settings and this code); the index is the
+    distance metrics' own (``eval.gtcache.nn_index``), shared with the side when it holds all GT points."""
+    from svrbench.bench.eval import _distfield
+    from svrbench.bench.eval import gtcache
 
-    nk = None if normals is None else array_key(np.asarray(normals, np.float64))
-    key = (array_key(gt), nk, s.sweep_points, s.medium_points, s.coarse_points, s.final_points, tau, s.field_cells,
-           s.seed)
+    nk = None if normals is None else gtcache.array_key(np.asarray(normals, np.float64))
+    key = (gtcache.array_key(gt), nk, s.sweep_points, s.medium_points, s.coarse_points, s.final_points, tau,
+           s.field_cells, s.seed)
+    full = gtcache.nn_index(gt)
+
     def build():
-        side = _side(gt, normals, s, tau, s.field_cells, 1)
-        return replace(side, tree=NearestIndex(side.final))
+        settings = np.array([s.final_points, s.medium_points, s.coarse_points, s.sweep_points, s.field_cells,
+                             s.seed, tau], dtype=np.float64)
+        disk_key = gtcache.array_key(gt, settings) + gtcache.code_digest(_distfield, _ops, _SELF)[:12]
+        z = gtcache.disk_arrays("align", disk_key, SIDE_ARRAYS, lambda: _side_arrays(gt, s, tau, s.field_cells, 1))
+        side = _side(gt, normals, s, tau, s.field_cells, 1, cached=z)
+        return replace(side, tree=full if len(side.final) == len(gt) else NearestIndex(side.final))
 
-    return memo("align-gt", key, build), nn_index(gt)
+    return gtcache.memo("align-gt", key, build), full
 
 
 def _so3_starts(s: AlignSettings, scales, P: _Side, G: _Side, mats) -> tuple[np.ndarray, int]:
@@ -400,6 +434,6 @@ def naive_grid_align(pred_points: np.ndarray, gt_points: np.ndarray, scales: tup
     found, _ = _ops.icp(inits, P.final, G.final, P.field, G.field, s.icp_threshold, s.icp_max_iter, s.icp_scale,
                         s.icp_tolerance, bounds)
     gt_tree, pred_tree = NearestIndex(gt), NearestIndex(P.final)
-    vals = [_exact(m, P.final, G.final, pred_tree, gt_tree, s) for m in found]
+    vals = [_exact(m, P.final, G.final, pred_tree, gt_tree, s)[0] for m in found]
     return _finish(found[int(np.argmax(vals))], pred, gt_tree, s, len(inits), len(inits),
                    scale_reference=float(s0), scale_bounds=bounds)

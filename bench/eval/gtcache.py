@@ -12,7 +12,9 @@
 - :func:`memo`: derived GT structures kept in this process by a content key (the alignment's GT side:
   its subsamples, KD-trees and nearest-point field, :mod:`svrbench.bench.eval.align`) and :func:`nn_index`,
   the GT points' nearest-neighbour index that the distance metrics and the alignment both query, so the
-  methods of one item build them once.
+  methods of one item build them once; :func:`disk_arrays`: the arrays of such a structure on disk
+  (``<cache root>/gt_<kind>/<key>.npz``: the alignment's GT subsamples and field, ``gt_align``), so other
+  workers and later runs load them instead.
 
 ``SVRBENCH_GT_CACHE=0`` turns all of it off (every call computes, nothing is read or written);
 ``SVRBENCH_GT_CACHE=memory`` keeps the in-memory part only. :data:`STATS` counts hits and misses.
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import zipfile
 from collections import OrderedDict
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
@@ -34,7 +37,7 @@ MAX_MESHES = 8  # loaded GT meshes kept per process
 MAX_FILE_BYTES = 2 * 2**30  # a cache file larger than this is ignored (recomputed)
 
 STATS = {"mesh_hits": 0, "mesh_misses": 0, "points_memory": 0, "points_disk": 0, "points_computed": 0,
-         "memo_hits": 0, "memo_misses": 0}
+         "memo_hits": 0, "memo_misses": 0, "arrays_disk": 0, "arrays_computed": 0}
 
 MAX_MEMO = 8  # derived GT structures kept per process
 
@@ -121,10 +124,7 @@ def _code_digest() -> str:
         import svrbench.bench.eval.points as points
         import svrbench.metrics.sampling as sampling
 
-        h = hashlib.blake2b(digest_size=16)
-        for m in (points, sampling):
-            h.update(Path(m.__file__).read_bytes())
-        _code = h.hexdigest()
+        _code = code_digest(points, sampling)
     return _code
 
 
@@ -156,29 +156,44 @@ def _disk_dir() -> Path:
     return cache_root() / "gt_points"
 
 
-def _read(path: Path):
-    from svrbench.bench.eval.points import PointSet
-
+def _read_npz(path: Path, names: tuple[str, ...]) -> dict | None:
+    """The arrays ``names`` of a cache file, or None where it is missing, too large, unreadable or lacks one
+    (a miss: the caller recomputes and rewrites it)."""
     try:
         if not path.is_file() or path.stat().st_size > MAX_FILE_BYTES:
             return None
         with np.load(path, allow_pickle=False) as z:
-            pts, nrm, mode_ = z["points"], z["normals"], str(z["mode"])
-    except (OSError, ValueError, KeyError):
-        return None  # unreadable or foreign: recomputed (and rewritten)
+            return {k: z[k] for k in names}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
+
+
+def _read(path: Path):
+    from svrbench.bench.eval.points import PointSet
+
+    z = _read_npz(path, ("points", "normals", "mode"))
+    if z is None:
+        return None
+    pts, nrm = z["points"], z["normals"]
     if pts.dtype != np.float64 or pts.ndim != 2 or pts.shape[1:] != (3,) or nrm.shape != pts.shape:
         return None
-    return PointSet(pts, nrm, mode_)
+    return PointSet(pts, nrm, str(z["mode"]))
 
 
 def _write(path: Path, ps) -> None:
+    _write_npz(path, False, points=ps.points, normals=ps.normals, mode=np.asarray(ps.mode))
+
+
+def _write_npz(path: Path, compressed: bool, **arrays) -> None:
+    """``arrays`` to ``path`` atomically (a temporary file renamed over it); a cache that cannot be written
+    is skipped."""
     import tempfile
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent)
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, points=ps.points, normals=ps.normals, mode=np.asarray(ps.mode))
+            (np.savez_compressed if compressed else np.savez)(fh, **arrays)
         os.replace(tmp, path)
     except OSError:  # a read-only or full cache: the run goes on without it
         try:
@@ -219,3 +234,31 @@ def gt_point_set(vertices: np.ndarray, faces: np.ndarray, sampling, seed: int, c
     _remember(key, ps)
     return ps
 
+
+
+def disk_arrays(kind: str, key: str, names: tuple[str, ...], build) -> dict[str, np.ndarray]:
+    """``build()`` (a dict of the arrays ``names``), kept on disk as ``<cache root>/gt_<kind>/<key>.npz``
+    (compressed, written atomically, read back bit-identically) so that other workers and later runs build
+    nothing; ``key`` must determine the result, code included. An unreadable or incomplete file is a miss and
+    is rewritten. Off or ``memory``: always builds (:func:`memo` keeps it in memory)."""
+    from svrbench.bench.core.paths import cache_root
+
+    if mode() != "disk":
+        return build()
+    path = cache_root() / f"gt_{kind}" / f"{key}.npz"
+    got = _read_npz(path, names)
+    if got is not None:
+        STATS["arrays_disk"] += 1
+        return got
+    STATS["arrays_computed"] += 1
+    got = build()
+    _write_npz(path, True, **got)
+    return got
+
+
+def code_digest(*modules) -> str:
+    """BLAKE2b of the source files of ``modules``: part of a cache key where that code makes the value."""
+    h = hashlib.blake2b(digest_size=16)
+    for m in modules:
+        h.update(Path(m.__file__).read_bytes())
+    return h.hexdigest()

@@ -71,3 +71,37 @@ def test_the_gt_side_is_built_once_and_changes_nothing(monkeypatch):
     for a, b in zip(shared, alone):
         assert np.array_equal(a, b)
     assert np.allclose(shared[0], rot, atol=0.02)  # and it recovered the transform
+
+
+def test_a_field_rebuilt_from_its_state_answers_identically():
+    pts = _cloud()
+    f = NearestField(pts, 0.1, 48)
+    g = NearestField(pts, 0.1, 48, state=f.state())
+    q = np.random.default_rng(3).uniform(-0.7, 0.7, (5000, 3))
+    assert all(np.array_equal(a, b) for a, b in zip(f.nearest(q), g.nearest(q)))
+    with pytest.raises(ValueError, match="does not fit"):
+        NearestField(pts[:100], 0.1, 48, state=f.state())  # indices beyond the points: refused
+
+
+def test_the_gt_side_on_disk_is_reused_by_another_process_and_a_broken_file_is_rebuilt(monkeypatch, tmp_path):
+    import trimesh
+
+    gt = np.asarray(trimesh.sample.sample_surface(make_asym_mesh(), 5000, seed=0)[0], dtype=np.float64)
+    gt = (gt - gt.mean(0)) / np.ptp(gt, 0).max()
+    pred = ops.transform(np.linalg.inv(ops.similarity(0.9, 100.0, False, np.zeros(3), np.zeros(3))), gt)
+    s = AlignSettings(final_points=3000, medium_points=1500)
+    monkeypatch.setenv("SVRBENCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv(gtcache.ENV, "disk")
+    gtcache.clear()
+    first = align(pred, gt, s).matrix
+    (path,) = (tmp_path / "cache" / "gt_align").glob("*.npz")
+    assert gtcache.STATS["arrays_computed"] == 1 and gtcache.STATS["arrays_disk"] == 0
+    gtcache.clear()  # a new process: nothing in memory, the file on disk
+    assert np.array_equal(align(pred, gt, s).matrix, first)
+    assert gtcache.STATS["arrays_disk"] == 1 and gtcache.STATS["arrays_computed"] == 0
+    path.write_bytes(path.read_bytes()[:100])  # truncated: a miss, rebuilt and rewritten
+    gtcache.clear()
+    assert np.array_equal(align(pred, gt, s).matrix, first)
+    assert gtcache.STATS["arrays_computed"] == 1 and path.stat().st_size > 100
+    monkeypatch.setenv(gtcache.ENV, "0")
+    assert np.array_equal(align(pred, gt, s).matrix, first)  # the same as computing it

@@ -76,6 +76,9 @@ def test_off_and_memory_modes_and_a_corrupt_file(monkeypatch, tmp_path):
     assert _same(again, ref) and gtcache.STATS["points_computed"] == 1
     gtcache.clear()
     assert _same(gtcache.gt_point_set(v, f, s, 0), ref) and gtcache.STATS["points_disk"] == 1
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # truncated (a zip without its directory)
+    gtcache.clear()
+    assert _same(gtcache.gt_point_set(v, f, s, 0), ref) and gtcache.STATS["points_computed"] == 1
 
 
 def test_gt_mesh_is_loaded_once_until_the_file_changes(tmp_path):
