@@ -34,6 +34,7 @@ DATASETS: Registry[str] = Registry("dataset", {  # name -> "module:Class", impor
     "omniobject3d": "svrbench.datasets.omniobject3d:OmniObject3DDataset",
     "objaverse": "svrbench.datasets.objaverse:ObjaverseDataset",
     "3d-future": "svrbench.datasets.future3d:Future3DDataset",
+    "perturbed": "svrbench.datasets.perturbed:PerturbedDataset",  # a robustness level: input view perturbed, GT kept
 })
 
 

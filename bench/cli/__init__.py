@@ -29,6 +29,7 @@ COMMANDS: Registry[tuple[str, str]] = Registry("command", {
     "render": ("svrbench.bench.cli.render", "render a mesh with a camera rig (mitsuba)"),
     "compare-images": ("svrbench.bench.cli.compare_images", "image metrics between two images"),
     "import": ("svrbench.bench.cli.import_outputs", "register a preset method's outputs made elsewhere for evaluation"),
+    "robustness": ("svrbench.bench.cli.robustness", "run a robustness sweep (input views perturbed, GT kept) and its curves"),
 })
 
 
