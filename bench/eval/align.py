@@ -51,8 +51,7 @@ units of the (normalised) inputs. Deterministic for a given ``seed``.
 from __future__ import annotations
 
 import math
-import sys
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -61,12 +60,11 @@ from svrbench.bench.core.errors import InputError
 from svrbench.bench.core.similarity import Similarity
 
 from svrbench.bench.eval import icp as _ops
-from svrbench.bench.eval._distfield import NearestField
+from svrbench.bench.eval.alignpoints import Side, gt_side, side
 from svrbench.bench.eval.alignsettings import CRITERIA, MODES, AlignSettings, log_scales  # noqa: F401  (public here)
 from svrbench.bench.eval.icp import angle_deg as _angle_deg, euler_rotation, so3_grid  # noqa: F401  (public here)
 from svrbench.metrics.nearest import NearestIndex
 
-_SELF = sys.modules[__name__]
 PRED_FIELD_CELLS = 64  # the prediction's field (built per cell); the GT's is ``field_cells`` (built once per GT)
 
 
@@ -211,8 +209,8 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
     if s.naive_grid:
         return naive_grid_align(pred, gt, settings=s, pred_normals=pred_normals, gt_normals=gt_normals)
     s0, bounds, tau = _scale_search(pred, gt, s)
-    P = _side(pred, pred_normals, s, tau / bounds[0], PRED_FIELD_CELLS, 0)
-    G, gt_tree = _gt_side(gt, gt_normals, s, tau)
+    P = side(pred, pred_normals, s, tau / bounds[0], PRED_FIELD_CELLS, 0)
+    G, gt_tree = gt_side(gt, gt_normals, s, tau)
     c_pred, c_gt = pred.mean(0), gt.mean(0)
     scales = tuple(s0 * f for f in s.scales)
 
@@ -276,7 +274,7 @@ def _denser_neighbours(centres: np.ndarray, steps: list[np.ndarray], scales, mod
     return np.stack(out) if out else np.zeros((0, 4, 4))
 
 
-def _refine_best(found: np.ndarray, proxy: np.ndarray, P: "_Side", G: "_Side", s: AlignSettings, bounds):
+def _refine_best(found: np.ndarray, proxy: np.ndarray, P: Side, G: Side, s: AlignSettings, bounds):
     """(chosen (4,4), its exact score on all points, the basin gap, ICP starts run, the exact pred -> GT
     distances of ``P.final`` at ``chosen``) from the search's results ``found`` (K,4,4) and their field scores
     ``proxy``: the best distinct basins (a regular start before a dense neighbour on equal values, within
@@ -324,75 +322,7 @@ def _exact(matrix: np.ndarray, pred: np.ndarray, gt: np.ndarray, pred_tree, gt_t
     return float(_ops.score(s.criterion, d_f, d_b, s.inlier_threshold, s.icp_threshold)), d_f
 
 
-@dataclass(frozen=True, eq=False)
-class _Side:
-    """One point set's share of a search: ``sweep``/``coarse``/``medium``/``final`` subsamples (each drawn from
-    the next) and a :class:`NearestField` of ``final`` (with unit normals) valid to the search's largest
-    threshold."""
-
-    sweep: np.ndarray
-    coarse: np.ndarray
-    medium: np.ndarray
-    final: np.ndarray
-    field: NearestField
-    tree: Any = None  # the exact index of ``final`` (the GT side's; built once per GT)
-
-
-def _side(points: np.ndarray, normals, s: AlignSettings, tau: float, cells: int, stream: int,
-          cached: dict | None = None) -> _Side:
-    """One point set's :class:`_Side`; ``cached``: the :func:`_side_arrays` of an earlier build (nothing drawn
-    or transformed again)."""
-    z = cached if cached is not None else _side_arrays(points, s, tau, cells, stream)
-    final = points[z["final"]]
-    medium = final[z["medium"]]
-    coarse = medium[z["coarse"]]
-    sweep = coarse[z["sweep"]]
-    nrm = _ops.unit_normals(final, None if normals is None else np.asarray(normals, np.float64)[z["final"]])
-    field = NearestField(final, tau, cells, normals=nrm,
-                         state={k[6:]: v for k, v in z.items() if k.startswith("field_")})
-    return _Side(sweep, coarse, medium, final, field)
-
-
-def _side_arrays(points: np.ndarray, s: AlignSettings, tau: float, cells: int, stream: int) -> dict:
-    """The subsamples of a :class:`_Side` (``final`` indexes ``points``; ``medium`` indexes final, ``coarse``
-    medium, ``sweep`` coarse) and its field's grid (``field_*``)."""
-    rng = np.random.default_rng([s.seed, stream])
-    out = {"final": _ops.subsample_index(len(points), s.final_points, rng)}
-    for name, prev, n in (("medium", "final", s.medium_points), ("coarse", "medium", s.coarse_points),
-                          ("sweep", "coarse", s.sweep_points)):
-        out[name] = _ops.subsample_index(len(out[prev]), n, rng)
-    state = NearestField(points[out["final"]], tau, cells).state()
-    return {**out, **{f"field_{k}": v for k, v in state.items()}}
-
-
-SIDE_ARRAYS = ("final", "medium", "coarse", "sweep", "field_h", "field_origin", "field_shape", "field_rep")
-
-
-def _gt_side(gt: np.ndarray, normals, s: AlignSettings, tau: float):
-    """(GT side, exact index of all GT points): the same for every prediction aligned to this GT with these
-    settings, so built once per process (``eval.gtcache.memo``) and its arrays kept on disk
-    (``eval.gtcache.disk_arrays``, keyed by the GT points, the settings and this code); the index is the
-    distance metrics' own (``eval.gtcache.nn_index``), shared with the side when it holds all GT points."""
-    from svrbench.bench.eval import _distfield
-    from svrbench.bench.eval import gtcache
-
-    nk = None if normals is None else gtcache.array_key(np.asarray(normals, np.float64))
-    key = (gtcache.array_key(gt), nk, s.sweep_points, s.medium_points, s.coarse_points, s.final_points, tau,
-           s.field_cells, s.seed)
-    full = gtcache.nn_index(gt)
-
-    def build():
-        settings = np.array([s.final_points, s.medium_points, s.coarse_points, s.sweep_points, s.field_cells,
-                             s.seed, tau], dtype=np.float64)
-        disk_key = gtcache.array_key(gt, settings) + gtcache.code_digest(_distfield, _ops, _SELF)[:12]
-        z = gtcache.disk_arrays("align", disk_key, SIDE_ARRAYS, lambda: _side_arrays(gt, s, tau, s.field_cells, 1))
-        side = _side(gt, normals, s, tau, s.field_cells, 1, cached=z)
-        return replace(side, tree=full if len(side.final) == len(gt) else NearestIndex(side.final))
-
-    return gtcache.memo("align-gt", key, build), full
-
-
-def _so3_starts(s: AlignSettings, scales, P: _Side, G: _Side, mats) -> tuple[np.ndarray, int]:
+def _so3_starts(s: AlignSettings, scales, P: Side, G: Side, mats) -> tuple[np.ndarray, int]:
     """Coarse to fine over SO(3) x scales: score the ``so3_steps`` grid, keep the ``top_k`` best at least
     ``diversity_deg`` apart, re-score each on a 3^3 local grid of half the azimuth step; returns the best
     local candidate per start (K,4,4), best first, and the number of candidates scored."""
@@ -426,8 +356,8 @@ def naive_grid_align(pred_points: np.ndarray, gt_points: np.ndarray, scales: tup
     pred = _check_points(pred_points, "pred points")
     gt = _check_points(gt_points, "gt points")
     s0, bounds, tau = _scale_search(pred, gt, s)
-    P = _side(pred, pred_normals, s, tau / bounds[0], PRED_FIELD_CELLS, 0)
-    G = _side(gt, gt_normals, s, tau, s.field_cells, 1)
+    P = side(pred, pred_normals, s, tau / bounds[0], PRED_FIELD_CELLS, 0)
+    G = side(gt, gt_normals, s, tau, s.field_cells, 1)
     c_pred, c_gt = pred.mean(0), gt.mean(0)
     mirrors = (False, True) if s.mirror else (False,)
     inits = np.stack([_ops.similarity(s0 * f, y, m, c_pred, c_gt) for m in mirrors for y in s.yaws for f in s.scales])
