@@ -303,7 +303,7 @@ def _refine_best(found: np.ndarray, proxy: np.ndarray, P: Side, G: Side, s: Alig
     return chosen, value, gap, len(basins) + 1, d_f
 
 
-EXACT_STEPS = 8  # ICP iterations with exact correspondences at the end (each queries every point both ways)
+EXACT_STEPS = 8  # ICP iterations with exact correspondences at the end (on the coarse points, both ways)
 
 
 def _scale_search(pred: np.ndarray, gt: np.ndarray, s: AlignSettings) -> tuple[float, tuple[float, float], float]:
