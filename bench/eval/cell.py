@@ -69,16 +69,18 @@ class CellResult:
 
 def evaluate_cell(pred: LoadedMesh, gt: LoadedMesh, protocol: Protocol, images: ImageInputs | None = None,
                   textured_gt: bool = False, load_s: float = 0.0, item_id: str | None = None,
-                  pred_in: str = "protocol", pred_placement: str | None = None) -> CellResult:
+                  pred_in: str = "protocol", pred_placement: str | None = None, camera=None) -> CellResult:
     """Score ``pred`` against ``gt`` (both canonical frame, as loaded) under ``protocol``. Image metrics
     need ``images``; without it each is null with the reason. ``item_id`` (default ``images.item.id``)
     selects the GT's row of a per-item ``gt_rotation`` table; ``pred_in`` and ``pred_placement`` as
-    ``evaluate_meshes`` (the runner: ``"dataset"`` and the method's); the item's camera goes with it."""
+    ``evaluate_meshes`` (the runner: ``"dataset"`` and the method's); the item's camera goes with it
+    (``camera``, else ``images.item.camera``)."""
     plan = plan_protocol(protocol, textured_gt)
     if item_id is None and images is not None:
         item_id = getattr(images.item, "id", None)
     res = evaluate_meshes(pred, gt, protocol, load_s=load_s, item_id=item_id, pred_in=pred_in,
-                          camera=getattr(getattr(images, "item", None), "camera", None), pred_placement=pred_placement)
+                          camera=camera or getattr(getattr(images, "item", None), "camera", None),
+                          pred_placement=pred_placement)
     metrics = {k: v for k, v in res.metrics.items() if k.removeprefix("native:") in plan.geometry}
     skipped = {k: v for k, v in {**plan.left_out, **res.skipped}.items()
                if k.removeprefix("native:") not in GEOMETRY_METRICS or k.removeprefix("native:") in plan.geometry}

@@ -101,15 +101,20 @@ def grid_align(pred_points: np.ndarray, gt_points: np.ndarray, settings, axes: n
 
 def _zeroshape(pv: np.ndarray, gv: np.ndarray, tree):
     """Every rotation, renormalised, scored by CD; returns (R, scale, t, cd, candidates) in the view frame.
-    GT -> prediction distances are taken against one tree of the unrotated prediction: for
-    y = m (R p - c), |g - y| = m |R^T (g / m + c) - p|."""
+    The same argmin as ZeroShape's loop, cheaper: each of the 3,216 distinct rotations once, in the order of
+    its first occurrence (a repeat can only tie, and its strict < keeps the first), and the GT -> prediction
+    term skipped where the accuracy alone, acc / 2 <= CD, already loses. GT -> prediction distances are
+    taken against one tree of the unrotated prediction: for y = m (R p - c), |g - y| = m |R^T (g / m + c) - p|."""
     gt_tree, p_tree = tree(gv), tree(pv)
     best = (math.inf, None)
     rots = zeroshape_rotations()
-    for R in rots:
+    _, first = np.unique(np.round(rots.reshape(len(rots), 9), 9), axis=0, return_index=True)
+    for R in rots[np.sort(first)]:
         c, m = normalize_pc(pv @ R.T)
         y = m * (pv @ R.T - c)
         acc = gt_tree.query(y)[0].mean()
+        if 0.5 * float(acc) >= best[0]:
+            continue
         comp = m * p_tree.query((gv / m + c) @ R)[0].mean()
         cd = 0.5 * float(acc + comp)
         if cd < best[0]:

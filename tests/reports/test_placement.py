@@ -23,6 +23,8 @@ from svrbench.reports.meshes import RunMeshes, apply
 from svrbench.reports.pages import _mesh_trace, _record
 from svrbench.reports.run import load_run
 from conftest import make_bumped_box
+from svrbench.bench.core.camera import Camera
+from svrbench.bench.eval.gridsearch import GRID_MODES
 
 ALIGNING = [n for n in protocol_names() if load_protocol(n).alignment is not None]
 POINTS = 8000  # surface samples and final alignment points (the protocols' own counts are 10k-20k)
@@ -37,11 +39,19 @@ ORACLE_TOL = 2e-3
 SAME_TOL = 1e-9  # the report's placement vs the stored pred_to_gt on the mesh as loaded, in GT sizes
 
 
+# ZeroShape's brute force renormalises the prediction at the mean and x / y extents of its samples
+# (normalize_pc), so the placed oracle is off by the sampling error of those (~ radius / sqrt(n)): 1.2e-2 of
+# the GT size at n = GRID_POINTS (measured); the exhaustive grids run on fewer points (6,912 / 14,336 rotations).
+GRID_POINTS = 1500
+GRID_TOL = {"zeroshape_grid": 0.03}
+
+
 def _fast(p):
     """The protocol with fewer points (normalisation, gt_rotation, search and ICP settings as they are)."""
     a = p.alignment
-    counts = {"final_points": POINTS, "medium_points": min(POINTS, 4000), "coarse_points": 1000}
-    return replace(p, sampling=replace(p.sampling, n=min(p.sampling.n, POINTS)),
+    n = GRID_POINTS if a.mode in GRID_MODES else POINTS
+    counts = {"final_points": n, "medium_points": min(n, 4000), "coarse_points": 1000}
+    return replace(p, sampling=replace(p.sampling, n=min(p.sampling.n, n)),
                    alignment=replace(a, **{k: v for k, v in counts.items() if hasattr(a, k)}))
 
 
@@ -58,7 +68,7 @@ def _oracle_rotation(a, rng) -> np.ndarray:
     so only rotations that keep the bbox (signed axis permutations) can be undone exactly there."""
     if a.mode == "yaw":
         return Rotation.from_euler("y", rng.uniform(0, 360), degrees=True).as_matrix()
-    if tuple(a.scales) == (1.0,) and not a.icp_scale:
+    if (tuple(a.scales) == (1.0,) and not a.icp_scale) or a.mode in GRID_MODES:  # a grid holds these exactly
         return _signed_permutation(rng)
     return Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
 
@@ -86,6 +96,12 @@ def test_report_places_the_oracle_on_the_gt_by_the_stored_transform(name, gt_fil
     gt = load_mesh(gt_file)
     size = float((gt.vertices.max(0) - gt.vertices.min(0)).max())
     r, s, t = _oracle_rotation(p.alignment, rng), rng.uniform(0.5, 2.0), rng.uniform(-1.0, 1.0, 3)
+    cam = Camera(20.0, 30.0, 3.0)  # zeroshape measures extents along the input camera's axes
+    if p.alignment.mode == "zeroshape_grid":  # a rotation its grid (in view coordinates) undoes exactly
+        from svrbench.bench.eval.gridsearch import zeroshape_rotations
+
+        A = cam.w2c_opencv()[:3, :3]
+        r = A.T @ zeroshape_rotations()[int(rng.integers(6912))].T @ A
     run = tmp_path / "run"
     work = run_path(run, "work", "oracle-sim", item)
     work.mkdir(parents=True)
@@ -97,7 +113,7 @@ def test_report_places_the_oracle_on_the_gt_by_the_stored_transform(name, gt_fil
 
     # evaluated as the runner does (the mesh as loaded, the item id), the record as the runner writes it
     pred = load_mesh(work / "pred.ply")
-    res = evaluate_cell(pred, gt, p, item_id=item)
+    res = evaluate_cell(pred, gt, p, item_id=item, camera=cam)
     Record(key="k", status="ok", method={"id": "oracle-sim", "label": "oracle-sim", "version": "1"},
            item={"id": item}, protocol={"name": p.name, "version": p.version}, metrics=res.metrics,
            alignment=res.alignment, skipped=res.skipped, timings=res.timings, notes=res.notes,
@@ -110,11 +126,12 @@ def test_report_places_the_oracle_on_the_gt_by_the_stored_transform(name, gt_fil
     assert all(np.array_equal(stored[k], v) for k, v in res.placement.matrices().items())
     assert np.array_equal(stored["aligned"], np.asarray(rec.alignment["matrix"]))
     nz = p.normalize
-    n_gt = normalization(gt.vertices, nz.center, nz.scale, nz.size, faces=gt.faces).similarity.matrix
+    axes = cam.w2c_opencv()[:3, :3] if nz.frame == "reference_camera" else None
+    n_gt = normalization(gt.vertices, nz.center, nz.scale, nz.size, faces=gt.faces, axes=axes).similarity.matrix
     if rot is not None:
         n_gt = np.block([[_rot_about(rot.axis, rot.angle(item)), np.zeros((3, 1))], [np.zeros((1, 3)), 1.0]]) @ n_gt
     n_pred = np.eye(4) if nz.apply == "gt_only" else n_gt if nz.apply == "gt" else \
-        normalization(pred.vertices, nz.center, nz.scale, nz.size, faces=pred.faces).similarity.matrix
+        normalization(pred.vertices, nz.center, nz.scale, nz.size, faces=pred.faces, axes=axes).similarity.matrix
     assert np.allclose(stored["gt_normalization"], n_gt, rtol=0, atol=1e-12)
     assert np.allclose(stored["pred_normalization"], n_pred, rtol=0, atol=1e-12)
     composed = np.linalg.inv(stored["gt_normalization"]) @ stored["aligned"] @ stored["pred_normalization"]
@@ -143,4 +160,4 @@ def test_report_places_the_oracle_on_the_gt_by_the_stored_transform(name, gt_fil
     truth = ((pred.vertices - t) @ r) / s
     err = float(np.linalg.norm(v - truth, axis=1).max()) / size
     print(f"{name}: placed oracle off the GT by {err:.2e} of its size")
-    assert err <= ORACLE_TOL, f"{name}: {err:.2e} of the GT size"
+    assert err <= GRID_TOL.get(p.alignment.mode, ORACLE_TOL), f"{name}: {err:.2e} of the GT size"
