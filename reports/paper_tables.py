@@ -158,6 +158,10 @@ def _cells(pt: PaperTable) -> tuple[list[str], list[list[str]], list[str]]:
         notes.append(f"{c.label}{unit}: metric {c.metric}; ours: {pt.column_notes[c.id]}.{extra}")
     notes += [f"Left out: {o}." for o in p.omitted]
     notes += [f"{r.name}: {r.note}." for r in p.rows if r.note]
+    notes += [f"{r.name}: printed in {r.source}." for r in p.rows if r.source]
+    for method, cid, vals in p.conflicts():
+        shown = "; ".join(f"{v} ({src})" for v, src in vals)
+        notes.append(f"Sources disagree on {method}, {p.column(cid).label}: {shown} (all kept, one row each).")
     return header, rows, notes
 
 

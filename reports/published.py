@@ -23,10 +23,11 @@ from svrbench.bench.eval.catalogue import METRICS
 PUBLISHED_DIR = Path(__file__).with_name("published")
 TIME_METRIC = "time_s"
 
-_TOP = {"id", "paper", "table", "caption", "source", "notes", "omitted", "columns", "rows"}
+_TOP = {"id", "paper", "table", "caption", "source", "notes", "omitted", "columns", "rows", "version", "subset",
+        "subset_ids_sha256"}
 _COLUMN = {"id", "label", "metric", "unit", "dataset", "protocol", "higher_is_better", "ours_scale",
            "no_ours", "note"}
-_ROW = {"name", "values", "note"}
+_ROW = {"name", "values", "note", "method", "source"}
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,12 @@ class PublishedRow:
     name: str
     values: Mapping[str, float | str]
     note: str = ""
+    method: str = ""  # the method the row reports ("" = ``name``): rows of one method from several sources
+    source: str = ""  # where this row's values are printed, when not the table's own ``source``
+
+    @property
+    def of(self) -> str:
+        return self.method or self.name
 
 
 @dataclass(frozen=True)
@@ -67,11 +74,17 @@ class Citation:
     protocol: str
     dataset: str
     value: float | str
+    version: str = ""
+    subset: str = ""
+    source: str = ""
 
     def text(self) -> str:
         proto = f"preset {self.protocol}" if self.protocol else "no svrbench preset"
-        return (f"{self.paper}, {self.table}, row {self.row!r}, column {self.column!r}: {self.value} "
-                f"{self.unit}".rstrip() + f" ({proto}; dataset {self.dataset or 'unstated'})")
+        ver = f" ({self.version})" if self.version else ""
+        sub = f"; objects {self.subset}" if self.subset else ""
+        src = f"; printed in {self.source}" if self.source else ""
+        return (f"{self.paper}{ver}, {self.table}, row {self.row!r}, column {self.column!r}: {self.value} "
+                f"{self.unit}".rstrip() + f" ({proto}; dataset {self.dataset or 'unstated'}{sub}{src})")
 
 
 @dataclass(frozen=True)
@@ -86,6 +99,9 @@ class PublishedTable:
     notes: str = ""
     omitted: tuple[str, ...] = ()
     path: Path | None = None
+    version: str = ""  # the paper's version the values are read from (e.g. "arXiv v2", "CVPR camera-ready")
+    subset: str = ""  # the object subset by name, with the sha256 of its id list where known
+    subset_ids_sha256: str = ""
 
     def column(self, cid: str) -> PublishedColumn:
         return next(c for c in self.columns if c.id == cid)
@@ -94,7 +110,21 @@ class PublishedTable:
         """The citation of the value in ``row`` (paper's row name) and column ``cid``; KeyError if absent."""
         r = next(x for x in self.rows if x.name == row)
         c = self.column(cid)
-        return Citation(self.paper, self.table, r.name, c.label, c.unit, c.protocol, c.dataset, r.values[cid])
+        sub = self.subset + (f" (ids sha256 {self.subset_ids_sha256[:12]})" if self.subset_ids_sha256 else "")
+        return Citation(self.paper, self.table, r.name, c.label, c.unit, c.protocol, c.dataset, r.values[cid],
+                        self.version, sub, r.source or self.source)
+
+    def conflicts(self) -> list[tuple[str, str, list[tuple[float | str, str]]]]:
+        """(method, column id, [(value, source), ...]) wherever rows of one method disagree in a column:
+        every value kept, each with where it is printed."""
+        out = []
+        for c in self.columns:
+            by: dict[str, list] = {}
+            for r in self.rows:
+                if c.id in r.values:
+                    by.setdefault(r.of, []).append((r.values[c.id], r.source or self.source))
+            out += [(m, c.id, vals) for m, vals in by.items() if len({v for v, _ in vals}) > 1]
+        return out
 
 
 def _need(d: Mapping[str, Any], key: str, where: str, path, typ=str, default=None, required=True):
@@ -178,7 +208,9 @@ def parse_published(data: Mapping[str, Any], path: str | Path, protocols: set[st
             if isinstance(v, bool) or not isinstance(v, (int, float, str)):
                 raise InputError(path, f"{w}values.{k}: expected a number or the printed text")
         rows.append(PublishedRow(name, {k: (float(v) if not isinstance(v, str) else v) for k, v in vals.items()},
-                                 _need(r, "note", w, path, required=False, default="")))
+                                 _need(r, "note", w, path, required=False, default=""),
+                                 _need(r, "method", w, path, required=False, default=""),
+                                 _need(r, "source", w, path, required=False, default="")))
     omitted = _need(data, "omitted", "", path, list, required=False, default=[])
     if not rows and not omitted:
         raise InputError(path, "rows: empty (say in omitted why no value is given)")
@@ -187,7 +219,9 @@ def parse_published(data: Mapping[str, Any], path: str | Path, protocols: set[st
     return PublishedTable(_need(data, "id", "", path), _need(data, "paper", "", path), _need(data, "table", "", path),
                           _need(data, "caption", "", path), _need(data, "source", "", path), tuple(columns),
                           tuple(rows), _need(data, "notes", "", path, required=False, default=""), tuple(omitted),
-                          Path(path))
+                          Path(path), _need(data, "version", "", path, required=False, default=""),
+                          _need(data, "subset", "", path, required=False, default=""),
+                          _need(data, "subset_ids_sha256", "", path, required=False, default=""))
 
 
 def _protocol_names() -> set[str]:

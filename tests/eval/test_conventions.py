@@ -226,3 +226,20 @@ def test_omniobject3d_mesh_eval_against_a_transcription():
     assert (s2d >= 0.1).any()
     assert res.metrics["chamfer_l1"] == pytest.approx(want, rel=1e-12)
     assert res.metrics["chamfer_l1"] < 0.5 * (d2s.mean() + s2d.mean())
+
+
+# --- published values with provenance and conflicts --------------------------------------------------------
+def test_published_values_keep_every_source_and_say_where_they_disagree():
+    """SF3D's GSO Chamfer as three sources print it: all three rows kept, each citation names its source, the
+    paper version and the object subset; the table's notes show the disagreement side by side."""
+    from svrbench.reports.published import PUBLISHED_DIR, load_published
+
+    t = load_published(PUBLISHED_DIR / "sf3d_gso.toml")
+    assert [r.values["cd"] for r in t.rows] == [0.098, 0.090, 0.137] and {r.of for r in t.rows} == {"SF3D"}
+    ((method, cid, vals),) = t.conflicts()
+    assert method == "SF3D" and cid == "cd" and [v for v, _ in vals] == [0.098, 0.090, 0.137]
+    c = t.citation("SF3D (poster)", "cd").text()
+    assert "printed in the SF3D poster" in c and "objects SF3D's GSO subset" in c and "issue 23" in c
+    assert "preset triposr_sf3d" in c
+    recon = load_published(PUBLISHED_DIR / "syncdreamer_gso_recon.toml")
+    assert {c.protocol for c in recon.columns} == {"syncdreamer_gso30"} and not recon.conflicts()
