@@ -131,7 +131,7 @@ def _cells(pt: PaperTable) -> tuple[list[str], list[list[str]], list[str]]:
         header += [f"{c.label}{arrow} (paper)", f"{c.label}{arrow} (ours)"]
     rows = []
     for r in p.rows:
-        row = [r.name, p.table]
+        row = [r.name, r.source or p.table]  # a row printed elsewhere names its own source
         for c in p.columns:
             vals = [x.values.get(c.id) for x in p.rows if isinstance(x.values.get(c.id), float)]
             d = max((len(f"{v:.6g}".partition(".")[2]) for v in vals), default=2)
