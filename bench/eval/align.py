@@ -25,9 +25,10 @@ The search (yaw and so3):
    ``coarse_points`` query points, with correspondences from voxel nearest-point fields of the
    ``final_points`` sets (:mod:`._distfield`), ranked on ``medium_points`` points;
 5. the ``refine_k`` best distinct basins (within ``refine_margin`` points of the best) refined on the medium
-   points and compared there on the fields, by the criterion the metrics then report; the best one's last ICP
-   steps use exact correspondences on the coarse points (kept only if they do not lose the criterion on the
-   medium points, exact distances); its objective is the criterion on all points, exact.
+   points and compared there on the fields, by the criterion the metrics then report; the best one refined on
+   all points, its last ICP steps with exact correspondences on the coarse points (kept only if they do not
+   lose the criterion on the medium points, exact distances); its objective is the criterion on all points,
+   exact.
 
 Criteria (``criterion``, at ``inlier_threshold``): ``fscore`` (two-sided F, the default); ``inliers`` (the
 fraction of predicted points near the GT: One-2-3-45's "most inliers", one-sided, so a prediction shrunk onto
@@ -278,9 +279,10 @@ def _refine_best(found: np.ndarray, proxy: np.ndarray, P: Side, G: Side, s: Alig
     """(chosen (4,4), its exact score on all points, the basin gap, ICP starts run, the exact pred -> GT
     distances of ``P.final`` at ``chosen``) from the search's results ``found`` (K,4,4) and their field scores
     ``proxy``: the best distinct basins (a regular start before a dense neighbour on equal values, within
-    ``refine_margin`` of the best) refined on the medium points and compared there on the fields; the best one's
-    last :data:`EXACT_STEPS` steps with exact correspondences, kept only where they do not lose the criterion
-    on the medium points; then scored exactly on all points (what the metrics score)."""
+    ``refine_margin`` of the best) refined on the medium points and compared there on the fields; the best one
+    refined on all points, then :data:`EXACT_STEPS` steps with exact correspondences on the coarse points, kept
+    only where they do not lose the criterion on the medium points; then scored exactly on all points (what the
+    metrics score)."""
     basins = _diverse(np.lexsort((np.arange(len(found)), -proxy)), found, s.refine_k, s)
     basins = [i for i in basins if proxy[i] >= proxy[basins[0]] - s.refine_margin]
     refined, _ = _ops.icp(found[basins], P.medium, G.medium, P.field, G.field, s.icp_threshold, s.icp_max_iter,
@@ -291,16 +293,18 @@ def _refine_best(found: np.ndarray, proxy: np.ndarray, P: Side, G: Side, s: Alig
     best = int(order[0])
     gap = float(medium[best] - medium[order[1]]) if len(order) > 1 else None
     pred_tree = NearestIndex(P.final)
+    chosen, _ = _ops.icp(refined[best:best + 1], P.final, G.final, P.field, G.field, s.icp_threshold,
+                         s.icp_max_iter, s.icp_scale, s.icp_tolerance, bounds)
     exact_p = _ops.ExactNearest(pred_tree, P.field.normals)
     exact_g = _ops.ExactNearest(G.tree, G.field.normals)
-    final, _ = _ops.icp(refined[best:best + 1], P.coarse, G.coarse, exact_p, exact_g, s.icp_threshold,
+    final, _ = _ops.icp(chosen, P.coarse, G.coarse, exact_p, exact_g, s.icp_threshold,
                         min(EXACT_STEPS, s.icp_max_iter), s.icp_scale, s.icp_tolerance, bounds)
-    chosen = refined[best]
+    chosen = chosen[0]
     if (_exact(final[0], P.medium, G.medium, pred_tree, G.tree, s)[0]
             >= _exact(chosen, P.medium, G.medium, pred_tree, G.tree, s)[0]):
         chosen = final[0]
     value, d_f = _exact(chosen, P.final, G.final, pred_tree, G.tree, s)
-    return chosen, value, gap, len(basins) + 1, d_f
+    return chosen, value, gap, len(basins) + 2, d_f
 
 
 EXACT_STEPS = 8  # ICP iterations with exact correspondences at the end (on the coarse points, both ways)
