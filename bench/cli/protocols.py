@@ -26,6 +26,8 @@ def _row(p) -> dict:
             row["samples"] = s.n
         elif s.mode == "visible-depth":
             row["rig"] = s.rig
+        elif s.mode == "dense":
+            row["density"] = s.density
         if s.voxel:
             row["voxel"] = s.voxel
     if p.gt_rotation is not None:
@@ -61,7 +63,8 @@ def run(args) -> int:
         parts = []
         if "points" in r:
             where = {"surface": f"surface n={r.get('samples')}", "vertices": "vertices",
-                     "visible-depth": f"visible-depth rig={r.get('rig')}"}[r["points"]]
+                     "visible-depth": f"visible-depth rig={r.get('rig')}",
+                     "dense": f"dense density={r.get('density')}"}[r["points"]]
             parts.append(where + (f" voxel={r['voxel']}" if "voxel" in r else ""))
         align = "no" if not r["alignment"] else r["alignment_mode"] + (" + native" if r["native_too"] else "")
         parts.append(f"align={align}")
