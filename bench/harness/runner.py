@@ -370,7 +370,7 @@ def _load_protocols(specs) -> tuple[dict, dict]:
     protocols, files = {}, {}
     for spec in specs:
         p = load_protocol(spec)
-        path = Path(spec).expanduser().resolve() if str(spec).endswith(".toml") else PROTOCOL_DIR / f"{spec}.toml"
+        path = (Path(spec).expanduser() if str(spec).endswith(".toml") else PROTOCOL_DIR / f"{spec}.toml").resolve()
         if p.name in protocol_names() and path != (PROTOCOL_DIR / f"{p.name}.toml").resolve():
             raise InputError(spec, f"names itself {p.name!r}, a preset's name: its records would pass for the "
                                    "preset's; give the file's protocol its own name")
