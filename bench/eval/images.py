@@ -8,7 +8,7 @@ Noise floor: on the novel-view rigs GT and prediction are rendered by the same b
 sampler seeds (``RIG_SEED``), so identical geometry gives identical pixels; on the reference rig, when the
 item declares how its reference image was rendered (``meta["reference_render"]``: the synthetic set's 64 spp,
 seed 0, 8-bit PNG), the prediction is rendered and stored the same way, so the GT itself reproduces it.
-Built scenes are kept per process (``_scene``), so the rigs and image protocols of one mesh share one.
+One built scene per mesh serves every rig of a call (``_scene``; kept across calls only if ``MAX_SCENES`` > 0).
 PSNR of identical images is inf per view; every rig's value caps it at ``PSNR_CAP_DB`` (stated in notes).
 Masks (``mask_iou``, the region of ``psnr_masked``) are pixel-centre masks, the convention of the
 rasteriser and of dataset masks: the renderer's noise-free ``mask`` pass, not thresholded coverage.
@@ -63,13 +63,15 @@ class ImageEval:
 
 
 _SCENES: "OrderedDict[tuple, object]" = OrderedDict()
-MAX_SCENES = 4  # built render scenes kept per process: a mesh's scene serves every rig and image protocol
+MAX_SCENES = 0  # built render scenes kept across calls. 0: keeping any alive makes drjit recompile its kernels
+# for every later mesh (its calls dispatch over every live shape / BSDF / sensor instance): 5 bench_images cells
+# in one process took 125.6 s with 0 and 204.8 s with 4 (shared machine, run side by side, 2026-12-24)
 
 
 def _scene(path: str, frame: str, m: np.ndarray | None = None):
-    """The render scene of the mesh file ``path`` moved by ``m`` (4x4, None: as loaded), built once per
-    process for (file, size, mtime, frame, m) and kept for the last ``MAX_SCENES``: the protocols and rigs
-    of one prediction, and a GT across its methods, share one scene."""
+    """The render scene of the mesh file ``path`` moved by ``m`` (4x4, None: as loaded); within one
+    :func:`evaluate_images` call one scene serves every rig. Kept across calls for the last ``MAX_SCENES``
+    (file, size, mtime, frame, m) keys (default 0: see ``MAX_SCENES``)."""
     from svrbench.bench.core.similarity import Similarity
     from svrbench.bench.render.mitsuba import RenderScene, read_parts, transformed_parts
 
@@ -83,9 +85,9 @@ def _scene(path: str, frame: str, m: np.ndarray | None = None):
             parts, notes = read_parts(path, frame)
             scene = RenderScene(transformed_parts(parts, Similarity.from_matrix(m)), notes, where=str(path))
         _SCENES[key] = scene
-        while len(_SCENES) > MAX_SCENES:
-            _SCENES.popitem(last=False)
     _SCENES.move_to_end(key)
+    while len(_SCENES) > MAX_SCENES:
+        _SCENES.popitem(last=False)
     return scene
 
 
