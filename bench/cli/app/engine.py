@@ -333,8 +333,11 @@ class Engine:
         job.stage, job.progress = name, STAGES.index(name) / (len(STAGES) - 1)
 
     def _run(self, job: Job, req: dict, spec, protocol: str | None) -> None:
+        """The job in this thread; its upload and work folder are removed and the next job allowed before
+        its state turns ``done`` / ``failed``."""
         work = self.work / "jobs" / job.id
         job.state = "running"
+        state, error = "failed", None
         try:
             self._stage(job, "segment")
             view, item = self.input_view(req)
@@ -342,11 +345,12 @@ class Engine:
             job.result = self._in_child({"view": view, "item": item, "method": spec, "protocol": protocol,
                                          "work": str(work)})
             self._stage(job, "done")
-            job.state = "done"
+            state = "done"
         except (SvrbenchError, OSError, ValueError) as e:
-            job.state, job.error = "failed", str(e)
+            error = str(e)
+        except Exception as e:  # noqa: BLE001  (a segmenter's own bug: reported to the page)
+            error = f"{type(e).__name__}: {e}"
         finally:
-            job.ended = time.time()
             shutil.rmtree(work, ignore_errors=True)
             if req.get("kind") == "upload":
                 try:
@@ -355,6 +359,7 @@ class Engine:
                     pass
             with self._lock:
                 self._busy = False
+            job.ended, job.error, job.state = time.time(), error, state
 
     def _in_child(self, task: dict) -> dict:
         """:func:`_job` in a child process (its own process group, dying with the app); killed with its
