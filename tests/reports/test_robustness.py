@@ -104,3 +104,11 @@ def test_auc_by_hand_and_curves_from_records(tmp_path):
     assert a.levels == (0.0, 0.5) and a.values == pytest.approx((90.0, 70.0)) and a.n == (2, 2)
     assert a.auc == pytest.approx(80.0)
     assert next(c for c in cs if c.method == "b").auc == pytest.approx(60.0)
+
+
+def test_shipped_sweep_loads():
+    from svrbench.bench.harness.sweep import load_sweep
+
+    levels = load_sweep(Path(__file__).resolve().parents[2] / "bench" / "configs" / "sweeps" / "robustness.toml")
+    assert {lv.kind for lv in levels} == {"elevation", "occlusion", "jpeg"} and len(levels) == 11
+    assert all(lv.config.dataset.name == "perturbed" for lv in levels)
