@@ -110,7 +110,7 @@ def calib(rows: list[dict]) -> str:
     prot = _protocol()
     by = {r["tag"]: r for r in rows if r.get("status") == "ok"}
     items = list(dict.fromkeys(t.split("|")[0] for t in by))
-    lines = ["| object | variant | n | view error init -> final (deg) | recovered | CD-L1 vs d=0 result "
+    lines = ["| object | variant | n | view error init -> after stage 1 -> final (deg) | recovered | CD-L1 vs d=0 result "
              "| F@0.05 vs d=0 result | F@0.05 vs GT (d=0 run) |", "|---|---|---|---|---|---|---|---|"]
     allrec: dict = {"old": [], "new": []}
     curves: dict = {"old": {}, "new": {}}
@@ -120,7 +120,10 @@ def calib(rows: list[dict]) -> str:
             rs = [r for t, r in by.items() if t.startswith(item + "|") and t.endswith("|" + mode) and "|d=0|" not in t]
             if not rs:
                 continue
-            e0, e1 = [_init_view_err(r) for r in rs], [_view_err(r) for r in rs]
+            # the perturbation (the record's init_camera is the camera after stage 1, which "new" moves)
+            e0 = [2 ** 0.5 * abs(float(r["tag"].split("|d=")[1].split("|")[0])) for r in rs]
+            e1 = [_view_err(r) for r in rs]
+            e_pre = _mean([_init_view_err(r) for r in rs])
             rec = [1 - b / a for a, b in zip(e0, e1)]
             allrec[mode] += rec
             for r in rs:
@@ -131,12 +134,14 @@ def calib(rows: list[dict]) -> str:
                  else "- | -")
             gt = _mean([r["adapted_scores"]["f005"] for r in rs])
             gt0 = f" ({ref['adapted_scores']['f005']:.1f})" if ref else ""
-            lines.append(f"| {item} | {mode} | {len(rs)} | {_mean(e0):.1f} -> {_mean(e1):.1f} | {100 * _mean(rec):.0f} % "
+            lines.append(f"| {item} | {mode} | {len(rs)} | {_mean(e0):.1f} -> {e_pre:.1f} -> {_mean(e1):.1f} "
+                         f"| {100 * _mean(rec):.0f} % "
                          f"| {c} | {gt:.1f}{gt0} |")
     for mode in ("old", "new"):
         if allrec[mode]:
             lines.append(f"| **all** | {mode} | {len(allrec[mode])} | | **{100 * _mean(allrec[mode]):.0f} %** | | | |")
-    lines += ["", "| iteration | " + " | ".join(m for m in ("old", "new") if curves[m]) + " |", "|---|---|---|"]
+    lines += ["", "Mean view error (deg) of the perturbed runs against iterations (iteration 0: after stage 1):", "",
+              "| iteration | " + " | ".join(m for m in ("old", "new") if curves[m]) + " |", "|---|---|---|"]
     its = sorted(set(curves["old"]) | set(curves["new"]))
     for it in its:
         lines.append(f"| {it} | " + " | ".join(f"{_mean(curves[m].get(it, [])):.1f}" for m in ("old", "new")
