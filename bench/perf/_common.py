@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -18,3 +19,12 @@ def publish(name: str, lines: list[str]) -> str:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / name).write_text(text)
     return text
+
+
+def emit(row: dict, out: str | None) -> None:
+    """``row`` as one JSON line: printed, and appended to the file ``out`` when given."""
+    line = json.dumps(row)
+    print(line)
+    if out:
+        with open(out, "a") as fh:
+            fh.write(line + "\n")

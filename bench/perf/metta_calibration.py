@@ -19,11 +19,13 @@ Prints one JSON object (and appends it to ``--out``).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import tomllib
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import emit  # noqa: E402
 
 TERMS = ("photo", "mask", "prior")
 
@@ -226,11 +228,7 @@ def main(argv=None) -> int:
     s = setup(a.item, a.dataset, a.root, a.d, overrides)
     out = {"what": a.what, "item": a.item, "d": a.d, "overrides": overrides,
            **{"grad": cmd_grad, "profile": cmd_profile, "frozen": cmd_frozen, "run": _traced_run}[a.what](a, s)}
-    line = json.dumps(out)
-    print(line)
-    if a.out:
-        with open(a.out, "a") as fh:
-            fh.write(line + "\n")
+    emit(out, a.out)
     return 0
 
 

@@ -10,11 +10,13 @@ line per object goes to stdout (and is appended to ``--out`` when given).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 import tomllib
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import emit  # noqa: E402
 
 
 def _protocol():
@@ -100,11 +102,7 @@ def main(argv=None) -> int:
                    mesh=str(rec.mesh_path), adapted_scores=_scores(rec.mesh_path, it.gt_path, it.gt_frame, prot),
                    trace_scores=[{"label": t.label, "elapsed_s": t.elapsed_s,
                                   **_scores(t.mesh_path, it.gt_path, it.gt_frame, prot)} for t in rec.trace])
-    line = json.dumps(row)
-    print(line)
-    if a.out:
-        with open(a.out, "a") as fh:
-            fh.write(line + "\n")
+    emit(row, a.out)
     return 0
 
 

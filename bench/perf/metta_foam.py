@@ -18,9 +18,12 @@ Prints one JSON object (and appends it to ``--out``).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+from pathlib import Path
 import tomllib
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import emit  # noqa: E402
 
 
 class _Stop(Exception):
@@ -122,11 +125,7 @@ def main(argv=None) -> int:
     finally:
         adapt_mod.adapt = real_adapt
     out = {"item": a.item, "overrides": ov, **status, "rows": rows}
-    line = json.dumps(out)
-    print(line)
-    if a.out:
-        with open(a.out, "a") as fh:
-            fh.write(line + "\n")
+    emit(out, a.out)
     return 0
 
 
