@@ -30,12 +30,14 @@ class NearestField:
         entry); nothing is rebuilt."""
         p = np.ascontiguousarray(points, dtype=np.float64)
         self.tau = float(tau)
-        if state is None:
-            state = _build(p, self.tau, cells)
+        given = state is not None
+        if not given:
+            state = grid_state(p, self.tau, cells)
         self.h, self.origin = float(state["h"]), np.asarray(state["origin"], dtype=np.float64)
         self.shape = tuple(int(v) for v in state["shape"])
         self._rep = np.asarray(state["rep"], dtype=np.int32)
-        if self._rep.shape != (int(np.prod(self.shape)),) or (len(p) and not 0 <= self._rep.min() <= self._rep.max() < len(p)):
+        if given and (self._rep.shape != (int(np.prod(self.shape)),)
+                      or not 0 <= self._rep.min() <= self._rep.max() < len(p)):
             raise ValueError("NearestField: a state that does not fit the points")
         self.points = p
         self.normals = None if normals is None else np.ascontiguousarray(normals, dtype=np.float64)
@@ -69,9 +71,9 @@ class NearestField:
         return np.minimum(self.nearest(np.asarray(q, dtype=np.float64).reshape(-1, 3))[0], self.tau)
 
 
-def _build(p: np.ndarray, tau: float, cells: int) -> dict:
-    """The grid of :class:`NearestField` (its :meth:`~NearestField.state`): per voxel, the index of the point
-    nearest to the centre of the occupied voxel nearest to it."""
+def grid_state(p: np.ndarray, tau: float, cells: int = MAX_CELLS) -> dict:
+    """The grid of a :class:`NearestField` of ``p`` (N,3) float64 (its :meth:`~NearestField.state`): per voxel,
+    the index of the point nearest to the centre of the occupied voxel nearest to it."""
     from scipy import ndimage
 
     lo, hi = p.min(0) - tau, p.max(0) + tau

@@ -58,7 +58,7 @@ def side_arrays(points: np.ndarray, s: AlignSettings, tau: float, cells: int, st
     for name, prev, n in (("medium", "final", s.medium_points), ("coarse", "medium", s.coarse_points),
                           ("sweep", "coarse", s.sweep_points)):
         out[name] = _ops.subsample_index(len(out[prev]), n, rng)
-    state = NearestField(points[out["final"]], tau, cells).state()
+    state = _distfield.grid_state(np.ascontiguousarray(points[out["final"]], dtype=np.float64), tau, cells)
     return {**out, **{f"field_{k}": v for k, v in state.items()}}
 
 
