@@ -66,6 +66,29 @@ class NearestField:
         np.subtract(q, diff, out=diff)
         return np.sqrt(np.einsum("...i,...i->...", diff, diff)), j
 
+    @property
+    def slack(self) -> float:
+        """The most a field distance can exceed the true nearest-point distance for a query inside the grid
+        (``2·sqrt(3)·h``, with a relative margin for rounding); outside the grid the true distance exceeds
+        ``tau``."""
+        return 2.0 * np.sqrt(3.0) * self.h * (1.0 + 1e-9)
+
+    def within(self, q: np.ndarray, radius: float, index, scale: float = 1.0) -> np.ndarray:
+        """(M,) bool: ``index.distances(q) * scale <= radius`` for queries ``q`` (M,3) (``index``: a
+        :class:`~svrbench.metrics.nearest.NearestIndex` of :attr:`points`; ``scale``: a similarity's, taking the
+        distances to another frame), with the index asked only where the field cannot decide: a field distance
+        within ``radius`` is a point of the set that near, one beyond ``radius + slack`` (or a query off the
+        grid) means none is. ``radius / scale`` must not exceed ``tau``."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, 3)
+        if radius > self.tau * scale * (1 + 1e-12):
+            raise ValueError("NearestField.within: radius beyond the field's reach")
+        d = self.nearest(q)[0] * scale
+        inside = d <= radius
+        open_ = ~inside & (d <= radius + self.slack * scale)
+        if open_.any():
+            inside[open_] = index.distances(q[open_]) * scale <= radius
+        return inside
+
     def distances(self, q: np.ndarray) -> np.ndarray:
         """(M,) ``min(|q_i - p|, tau)`` for the field's point p of each query (M,3)."""
         return np.minimum(self.nearest(np.asarray(q, dtype=np.float64).reshape(-1, 3))[0], self.tau)

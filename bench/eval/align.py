@@ -184,18 +184,18 @@ def _starts(order, mats: np.ndarray, s: "AlignSettings") -> list[int]:
 
 
 def _finish(matrix: np.ndarray, pred: np.ndarray, gt_tree, s: "AlignSettings", candidates: int, icp_runs: int,
-            d: np.ndarray | None = None, **certificate) -> Alignment:
-    """The :class:`Alignment` of ``matrix``; ``d``: the exact distances of all ``pred`` points to the GT at
-    ``matrix`` where already known (else queried from ``gt_tree``)."""
+            inliers: np.ndarray | None = None, **certificate) -> Alignment:
+    """The :class:`Alignment` of ``matrix``; ``inliers``: which of all ``pred`` points lie within
+    ``inlier_threshold`` of the GT at ``matrix`` (exact) where already known (else queried from ``gt_tree``)."""
     scale, rot, t, mirror, yaw = _ops.decompose(matrix)
-    if d is None:
-        d = gt_tree.distances(_ops.transform(matrix, pred))
+    if inliers is None:
+        inliers = gt_tree.distances(_ops.transform(matrix, pred)) <= s.inlier_threshold
     ro = lambda a: np.array(a, dtype=np.float64).copy()  # noqa: E731
     mats = [ro(rot), ro(t), ro(matrix)]
     for a in mats:
         a.setflags(write=False)
     return Alignment(scale=float(scale), yaw_deg=float(yaw), mirror=bool(mirror), rotation=mats[0],
-                     translation=mats[1], matrix=mats[2], inlier_ratio=float(np.mean(d <= s.inlier_threshold)),
+                     translation=mats[1], matrix=mats[2], inlier_ratio=float(np.mean(inliers)),
                      candidates=candidates, icp_runs=icp_runs, mode=s.mode,
                      icp_scale=s.icp_scale if s.mode != "fixed" else False, criterion=s.criterion, **certificate)
 
@@ -258,10 +258,10 @@ def align(pred_points: np.ndarray, gt_points: np.ndarray, settings: AlignSetting
     k = len(starts)
     search_objective = float(proxy[:k].max())
     dense_objective = float(proxy[k:].max()) if len(proxy) > k else search_objective
-    chosen, objective, gap, runs, d_f = _refine_best(found, proxy, P, G, s, bounds)
+    chosen, objective, gap, runs, inl = _refine_best(found, proxy, P, G, s, bounds)
     sc = _ops.scales_of(chosen[None])[0]
     return _finish(chosen, pred, gt_tree, s, n_cand + len(dense), n_sweep + len(every) + runs,
-                   d_f if len(P.final) == len(pred) else None,
+                   inl if len(P.final) == len(pred) else None,
                    objective=objective, search_objective=search_objective, dense_objective=dense_objective,
                    basin_gap=gap, converged=bool(dense_objective <= search_objective + s.certify_tol),
                    on_bound=bool(s.icp_scale and (sc <= bounds[0] * (1 + 1e-6) or sc >= bounds[1] * (1 - 1e-6))),
@@ -284,8 +284,8 @@ def _denser_neighbours(centres: np.ndarray, steps: list[np.ndarray], scales, mod
 
 
 def _refine_best(found: np.ndarray, proxy: np.ndarray, P: Side, G: Side, s: AlignSettings, bounds):
-    """(chosen (4,4), its exact score on all points, the basin gap, ICP starts run, the exact pred -> GT
-    distances of ``P.final`` at ``chosen``) from the search's results ``found`` (K,4,4) and their field scores
+    """(chosen (4,4), its exact score on all points, the basin gap, ICP starts run, the inlier mask of
+    ``P.final`` at ``chosen``, exact) from the search's results ``found`` (K,4,4) and their field scores
     ``proxy``: the best distinct basins (a regular start before a dense neighbour on equal values, within
     ``refine_margin`` of the best) refined on the medium points and ranked there by the criterion with exact
     distances; the best one refined on all points, then :data:`EXACT_STEPS` steps with exact correspondences on
@@ -297,7 +297,8 @@ def _refine_best(found: np.ndarray, proxy: np.ndarray, P: Side, G: Side, s: Alig
     refined, _ = _ops.icp(found[basins], P.medium, G.medium, P.field, G.field, s.icp_threshold, s.icp_max_iter,
                           s.icp_scale, s.icp_tolerance, bounds)
     pred_tree = NearestIndex(P.final)
-    medium = np.array([_exact(m, P.medium, G.medium, pred_tree, G.tree, s)[0] for m in refined])
+    both = (P.field, G.field)
+    medium = np.array([_exact(m, P.medium, G.medium, pred_tree, G.tree, s, both)[0] for m in refined])
     order = np.argsort(-medium, kind="stable")
     best = int(order[0])
     gap = float(medium[best] - medium[order[1]]) if len(order) > 1 else None
@@ -308,7 +309,7 @@ def _refine_best(found: np.ndarray, proxy: np.ndarray, P: Side, G: Side, s: Alig
     final, _ = _ops.icp(whole, P.coarse, G.coarse, exact_p, exact_g, s.icp_threshold,
                         min(EXACT_STEPS, s.icp_max_iter), s.icp_scale, s.icp_tolerance, bounds)
     stages = (refined[best], whole[0], final[0])
-    scored = [_exact(m, P.final, G.final, pred_tree, G.tree, s) for m in stages]
+    scored = [_exact(m, P.final, G.final, pred_tree, G.tree, s, both) for m in stages]
     k = max(range(len(stages)), key=lambda i: (scored[i][0], -i))  # ties: the earlier stage
     return stages[k], scored[k][0], gap, len(basins) + 2, scored[k][1]
 
@@ -323,13 +324,25 @@ def _scale_search(pred: np.ndarray, gt: np.ndarray, s: AlignSettings) -> tuple[f
     return s0, bounds, max(s.coarse_threshold, s.icp_threshold, s.inlier_threshold)
 
 
-def _exact(matrix: np.ndarray, pred: np.ndarray, gt: np.ndarray, pred_tree, gt_tree, s: AlignSettings):
-    """(the criterion's score (percent), the distances (N,) of ``pred`` transformed to ``gt_tree``'s points)
+def _exact(matrix: np.ndarray, pred: np.ndarray, gt: np.ndarray, pred_tree, gt_tree, s: AlignSettings,
+           fields_=None):
+    """(the criterion's score (percent), the inlier mask (N,) of ``pred``'s points at ``inlier_threshold``)
     with exact nearest neighbours: ``pred`` transformed against ``gt_tree``'s points, ``gt`` against
-    ``pred_tree``'s points transformed."""
-    d_f = gt_tree.distances(_ops.transform(matrix, pred))
-    d_b = pred_tree.distances(_ops.transform(np.linalg.inv(matrix), gt)) * _ops.scales_of(matrix[None])[0]
-    return float(_ops.score(s.criterion, d_f, d_b, s.inlier_threshold, s.icp_threshold)), d_f
+    ``pred_tree``'s points transformed. ``fields_`` = (the prediction's field, the GT's), fields of the trees'
+    points: the F-score and inlier criteria then ask the trees only about the points a field cannot classify
+    (:meth:`NearestField.within`; the same values); the Chamfer needs the distances themselves."""
+    sc = _ops.scales_of(matrix[None])[0]
+    fwd, back = _ops.transform(matrix, pred), _ops.transform(np.linalg.inv(matrix), gt)
+    if fields_ is None or s.criterion == "chamfer":
+        d_f = gt_tree.distances(fwd)
+        d_b = pred_tree.distances(back) * sc
+        return float(_ops.score(s.criterion, d_f, d_b, s.inlier_threshold, s.icp_threshold)), d_f <= s.inlier_threshold
+    in_f = fields_[1].within(fwd, s.inlier_threshold, gt_tree)
+    p = float(in_f.mean())
+    if s.criterion == "inliers":
+        return 100.0 * p, in_f
+    r = float(fields_[0].within(back, s.inlier_threshold, pred_tree, sc).mean())
+    return 100.0 * _ops.criterion_value("fscore", p, r), in_f
 
 
 def _so3_starts(s: AlignSettings, scales, P: Side, G: Side, mats) -> tuple[np.ndarray, int]:

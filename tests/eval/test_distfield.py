@@ -40,6 +40,32 @@ def test_queries_far_away_or_outside_the_grid_are_tau():
     assert np.all(f.distances(far) == 0.1)
 
 
+class _CountingIndex:
+    """A NearestIndex stand-in over cKDTree that counts the queries it is asked."""
+
+    def __init__(self, pts):
+        self.tree, self.asked = cKDTree(pts), 0
+
+    def distances(self, q):
+        self.asked += len(q)
+        return self.tree.query(q)[0]
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.7, 1.6])
+def test_within_classifies_exactly_as_the_exact_index_and_asks_it_only_near_the_radius(scale):
+    pts = _cloud()
+    f = NearestField(pts, 0.1 / min(scale, 1.0))
+    q = np.concatenate([np.random.default_rng(2).uniform(-0.8, 0.8, (20000, 3)),  # far, near, off the grid
+                        pts[:500] + np.random.default_rng(3).normal(scale=0.03, size=(500, 3)), [[9.0, 0, 0]]])
+    index = _CountingIndex(pts)
+    got = f.within(q, 0.05, index, scale)
+    want = cKDTree(pts).query(q)[0] * scale <= 0.05
+    assert np.array_equal(got, want)
+    assert 0 < index.asked < 0.5 * len(q)  # the field decides most points
+    with pytest.raises(ValueError, match="reach"):
+        f.within(q, 0.2 * scale, index, scale)
+
+
 def test_coarse_scores_refuse_a_field_truncated_below_the_score():
     pts = _cloud()
     m = np.stack([ops.yaw_matrix(0.5, 0.0, False, np.zeros(3), np.zeros(3))])
