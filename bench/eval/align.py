@@ -150,31 +150,28 @@ def scale_reference(pred: np.ndarray, gt: np.ndarray, how: str) -> float:
     return rg / rp if rp > 0 and rg > 0 else 1.0
 
 
-def _proper(m: np.ndarray) -> tuple[np.ndarray, bool]:
-    """(rotation with the x-mirror taken out, mirrored?) of a similarity (4,4) built by this module (its 3x3
-    block is an exact scaled rotation, so the scale is |det|^(1/3) and no SVD is needed)."""
+def _proper(m: np.ndarray) -> tuple[np.ndarray, bool, float]:
+    """(rotation with the x-mirror taken out, mirrored?, scale) of a similarity (4,4) built by this module (its
+    3x3 block is an exact scaled rotation, so the scale is |det|^(1/3) and no SVD is needed)."""
     det = float(np.linalg.det(m[:3, :3]))
     r = m[:3, :3] / abs(det) ** (1.0 / 3.0)
-    return (r * np.array([-1.0, 1.0, 1.0]) if det < 0 else r), det < 0
-
-
-def _distinct(a: np.ndarray, b: np.ndarray, sep: float, scale_sep: float) -> bool:
-    """Two similarities (4,4) are distinct starts / basins when their rotations differ by >= ``sep`` degrees,
-    one mirrors and the other not, or their scales differ by a factor >= ``scale_sep``."""
-    (ra, ma), (rb, mb) = _proper(a), _proper(b)
-    sa, sb = _ops.scales_of(np.stack([a, b]))
-    return ma != mb or abs(math.log(sa / sb)) >= math.log(scale_sep) or _angle_deg(ra, rb) >= sep
+    return (r * np.array([-1.0, 1.0, 1.0]) if det < 0 else r), det < 0, float(_ops.scales_of(m[None])[0])
 
 
 def _diverse(order, mats: np.ndarray, k: int, s: "AlignSettings") -> list[int]:
-    """The first ``k`` of ``order`` distinct (:func:`_distinct`) from every one kept."""
-    chosen: list[int] = []
+    """The first ``k`` of ``order`` distinct from every one kept: two similarities (4,4) are distinct when one
+    mirrors and the other not, their scales differ by a factor >= ``diversity_scale``, or their rotations differ
+    by >= ``diversity_deg`` degrees (each similarity decomposed once)."""
+    log_sep = math.log(s.diversity_scale)
+    kept: list[tuple[int, tuple]] = []
     for i in order:
-        if all(_distinct(mats[i], mats[j], s.diversity_deg, s.diversity_scale) for j in chosen):
-            chosen.append(int(i))
-            if len(chosen) == k:
+        ri, mi, si = _proper(mats[i])
+        if all(mi != mj or abs(math.log(si / sj)) >= log_sep or _angle_deg(ri, rj) >= s.diversity_deg
+               for _, (rj, mj, sj) in kept):
+            kept.append((int(i), (ri, mi, si)))
+            if len(kept) == k:
                 break
-    return chosen
+    return [i for i, _ in kept]
 
 
 def _starts(order, mats: np.ndarray, s: "AlignSettings") -> list[int]:
