@@ -158,15 +158,19 @@ def _proper(m: np.ndarray) -> tuple[np.ndarray, bool, float]:
     return (r * np.array([-1.0, 1.0, 1.0]) if det < 0 else r), det < 0, float(_ops.scales_of(m[None])[0])
 
 
+SEPARATION_TOL = 1e-6  # degrees / log-scale: a separation equal to the diversity's (grid neighbours) counts as distinct
+
+
 def _diverse(order, mats: np.ndarray, k: int, s: "AlignSettings") -> list[int]:
     """The first ``k`` of ``order`` distinct from every one kept: two similarities (4,4) are distinct when one
     mirrors and the other not, their scales differ by a factor >= ``diversity_scale``, or their rotations differ
-    by >= ``diversity_deg`` degrees (each similarity decomposed once)."""
-    log_sep = math.log(s.diversity_scale)
+    by >= ``diversity_deg`` degrees, each to :data:`SEPARATION_TOL` (so3 grid neighbours lie exactly
+    ``diversity_deg`` apart; without it their rounding decided). Each similarity is decomposed once."""
+    log_sep, sep = math.log(s.diversity_scale) - SEPARATION_TOL, s.diversity_deg - SEPARATION_TOL
     kept: list[tuple[int, tuple]] = []
     for i in order:
         ri, mi, si = _proper(mats[i])
-        if all(mi != mj or abs(math.log(si / sj)) >= log_sep or _angle_deg(ri, rj) >= s.diversity_deg
+        if all(mi != mj or abs(math.log(si / sj)) >= log_sep or _angle_deg(ri, rj) >= sep
                for _, (rj, mj, sj) in kept):
             kept.append((int(i), (ri, mi, si)))
             if len(kept) == k:
