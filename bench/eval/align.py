@@ -16,8 +16,8 @@ The search (yaw and so3):
 2. starts. yaw: the sweep, a short ICP (``sweep_iter`` iterations on ``sweep_points`` points) from every
    (scale x yaw [x mirror]) candidate, ranked by ``criterion`` on ``coarse_points`` points. so3: every
    candidate scored without ICP by a truncated two-way nearest-point distance, the best refined on a 3^3 local
-   grid. Either way the ``top_k`` best that are distinct (rotation >= ``diversity_deg`` apart, scale a factor
-   >= ``diversity_scale`` apart, or one mirrored) are the starts; in yaw mode with ``starts = "all"``, every
+   grid. Either way the ``top_k`` best that are distinct (rotation more than ``diversity_deg`` apart, scale a factor
+   more than ``diversity_scale`` apart, or one mirrored) are the starts; in yaw mode with ``starts = "all"``, every
    sweep result (the yaw protocols: the sweep's ranking says little about where the ICP converges; on four
    cells that a denser search moved, the best basins' starts ranked 92-178 of 180 in the sweep);
 3. the certificate's denser check: around the ``certify_k`` best starts, the neighbours of a search one level
@@ -158,19 +158,20 @@ def _proper(m: np.ndarray) -> tuple[np.ndarray, bool, float]:
     return (r * np.array([-1.0, 1.0, 1.0]) if det < 0 else r), det < 0, float(_ops.scales_of(m[None])[0])
 
 
-SEPARATION_TOL = 1e-6  # degrees / log-scale: a separation equal to the diversity's (grid neighbours) counts as distinct
+SEPARATION_TOL = 1e-6  # degrees / log-scale: a separation equal to the diversity's (grid neighbours) is not distinct
 
 
 def _diverse(order, mats: np.ndarray, k: int, s: "AlignSettings") -> list[int]:
     """The first ``k`` of ``order`` distinct from every one kept: two similarities (4,4) are distinct when one
-    mirrors and the other not, their scales differ by a factor >= ``diversity_scale``, or their rotations differ
-    by >= ``diversity_deg`` degrees, each to :data:`SEPARATION_TOL` (so3 grid neighbours lie exactly
-    ``diversity_deg`` apart; without it their rounding decided). Each similarity is decomposed once."""
-    log_sep, sep = math.log(s.diversity_scale) - SEPARATION_TOL, s.diversity_deg - SEPARATION_TOL
+    mirrors and the other not, their scales differ by a factor of more than ``diversity_scale``, or their
+    rotations by more than ``diversity_deg`` degrees, each by more than :data:`SEPARATION_TOL` (so3 grid
+    neighbours lie exactly ``diversity_deg`` apart, and their rounding decided before; counted as distinct they
+    moved 15 of 172 cells under a denser search, as not distinct 8). Each similarity is decomposed once."""
+    log_sep, sep = math.log(s.diversity_scale) + SEPARATION_TOL, s.diversity_deg + SEPARATION_TOL
     kept: list[tuple[int, tuple]] = []
     for i in order:
         ri, mi, si = _proper(mats[i])
-        if all(mi != mj or abs(math.log(si / sj)) >= log_sep or _angle_deg(ri, rj) >= sep
+        if all(mi != mj or abs(math.log(si / sj)) > log_sep or _angle_deg(ri, rj) > sep
                for _, (rj, mj, sj) in kept):
             kept.append((int(i), (ri, mi, si)))
             if len(kept) == k:

@@ -348,17 +348,18 @@ def test_no_refinement_stage_is_kept_where_it_lowers_the_score(monkeypatch):
     assert abs(a.translation[0] - honest.translation[0]) < 0.05
 
 
-def test_so3_grid_neighbours_are_distinct_starts_whatever_their_rounding():
+def test_so3_grid_neighbours_are_one_start_whatever_their_rounding():
     """so3 grid neighbours lie exactly diversity_deg apart; their computed angle falls either side of it by
-    rounding (azimuths 0 and 30: 29.99999999999998), and the rounding must not decide which starts are kept."""
+    rounding (azimuths 0 and 30: 29.99999999999998), and the rounding must not decide which starts are kept:
+    none of them is distinct from the grid rotation, one 30.5 degrees away is."""
     from svrbench.bench.eval import align as AL
     from svrbench.bench.eval.icp import anchored, angle_deg, euler_rotation, so3_grid
 
     g = so3_grid((12, 7, 12))
     on = [R for R in g if abs(angle_deg(g[0], R) - 30.0) < 1e-9]
-    assert any(angle_deg(g[0], R) < 30.0 for R in on) and len(on) >= 4
+    assert any(angle_deg(g[0], R) < 30.0 for R in on) and any(angle_deg(g[0], R) >= 30.0 for R in on)
     s = AlignSettings(mode="so3", scales=(1.0,), diversity_deg=30.0)
+    pair = lambda R: anchored(np.stack([g[0], R]), (1.0,), np.zeros(3), np.zeros(3))  # noqa: E731
     for R in on:
-        assert AL._diverse([0, 1], anchored(np.stack([g[0], R]), (1.0,), np.zeros(3), np.zeros(3)), 2, s) == [0, 1]
-    near = anchored(np.stack([g[0], g[0] @ euler_rotation(29.9, 0, 0)]), (1.0,), np.zeros(3), np.zeros(3))
-    assert AL._diverse([0, 1], near, 2, s) == [0]
+        assert AL._diverse([0, 1], pair(R), 2, s) == [0]
+    assert AL._diverse([0, 1], pair(g[0] @ euler_rotation(30.5, 0, 0)), 2, s) == [0, 1]
