@@ -6,7 +6,7 @@ so an interrupted sweep resumes):
 
 - ``table1``: the paper's Table 1 analogue. ``gt-perturbed`` init (hull1v mesh, GT viewpoint plus a
   perturbation of d degrees on elevation *and* azimuth, d in -15, -10, -5, 5, 10, 15), with and
-  without self-calibration (``camera.lr_deg = 0``), plus the unperturbed run of each.
+  without self-calibration (``camera.lr_deg = 0`` and ``camera.pre_lr_deg = 0``), plus the unperturbed run of each.
 - ``init``: initialisation ablation (the paper's Fig. 4 and Fig. 6): ellipsoid, hull1v and the learned
   base model (``occnet-procedural-ours``), each with and without the radius pre-optimisation
   (``camera.pre_iters = 0``). (gt-perturbed at d = 0 is hull1v's mesh at the GT camera, which is what
@@ -17,7 +17,8 @@ so an interrupted sweep resumes):
 - ``calib``: issue 28's Table 1 analogue on 6 objects that are not bodies of revolution (a body of
   revolution cannot show an azimuth error), 3 synthetic and 3 shared GSO ones, d in -15, -10, 10, 15 and
   the d = 0 reference, with the stage-1 angle calibration (``camera.pre_lr_deg = 0.5``) ("new") and the
-  preset without it ("old"; d = -15 and +10 first, so a cut-short sweep still has both signs and sizes).
+  radius only (``camera.pre_lr_deg = 0``, "old"; d = -15 and +10 first, so a cut-short sweep still has both signs
+  and sizes). Since session 16 "new" is the CPU preset's own setting for estimated viewpoints (``pre_angles``).
 (The out-of-distribution repair on the GSO objects runs through the harness: ``bench/configs/metta_gso.toml``.)
 
 Every job fixes the iteration count and switches the time budget off (``optim.time_budget_s = 0``)
@@ -46,7 +47,8 @@ PERTURBATIONS = (-15, -10, -5, 5, 10, 15)
 CALIB_ITEMS = [("synthetic", "chair_00"), ("synthetic", "table_01"), ("synthetic", "toy_vehicle_00"),
                ("gso", "My_First_Rolling_Lion"), ("gso", "Air_Hogs_Wind_Flyers_Set_Airplane_Red"),
                ("gso", "Weisshai_Great_White_Shark")]
-CALIB_NEW = ("camera.pre_lr_deg=0.5",)
+CALIB_NEW = ("camera.pre_lr_deg=0.5",)  # the CPU preset's own since session 16 (gt-perturbed is an estimated viewpoint)
+CALIB_OLD = ("camera.pre_lr_deg=0.0",)  # stage 1 learns the radius only (the preset before session 16)
 NO_BUDGET = ["--set", "optim.time_budget_s=0"]
 
 
@@ -74,7 +76,7 @@ def jobs(sweep: str) -> list[tuple[str, list[str]]]:
                 opts = (f"d_elev={d}", f"d_azim={d}")
                 out.append(_job(f"{item}|d={d}|calib", ds, item, init="gt-perturbed", init_opts=opts))
                 out.append(_job(f"{item}|d={d}|nocalib", ds, item, init="gt-perturbed", init_opts=opts,
-                                sets=("camera.lr_deg=0.0",)))
+                                sets=("camera.lr_deg=0.0", "camera.pre_lr_deg=0.0")))
     elif sweep == "calib":
         order = [("new", -15), ("new", 10), ("new", 0), ("old", 0), ("old", -15), ("old", 10),
                  ("new", -10), ("new", 15), ("old", -10), ("old", 15)]
@@ -82,7 +84,7 @@ def jobs(sweep: str) -> list[tuple[str, list[str]]]:
             for ds, item in CALIB_ITEMS:
                 opts = (f"d_elev={d}", f"d_azim={d}")
                 out.append(_job(f"{item}|d={d}|{which}", ds, item, init="gt-perturbed", init_opts=opts,
-                                sets=CALIB_NEW if which == "new" else (), export=False))
+                                sets=CALIB_NEW if which == "new" else CALIB_OLD, export=False))
     elif sweep == "calib-lr":
         for d in (-10, 10):
             for lr in (0.3, 1.0):

@@ -104,8 +104,8 @@ def iters(rows: list[dict]) -> str:
 
 
 def calib(rows: list[dict]) -> str:
-    """Issue 28's Table 1 analogue: per object and variant ("old": the preset; "new": stage-1 angles), over
-    the perturbed runs: view error init -> final and the share recovered, consistency with the same
+    """Issue 28's Table 1 analogue: per object and variant ("old": radius only in stage 1; "new": stage-1
+    angles, the CPU preset's since session 16), over the perturbed runs: view error init -> final and the share recovered, consistency with the same
     variant's d = 0 result, F@0.05 against the GT; then the mean view error against iterations."""
     prot = _protocol()
     by = {r["tag"]: r for r in rows if r.get("status") == "ok"}

@@ -153,28 +153,33 @@ def _restore(state: dict, modules: dict, generator) -> None:
         generator.set_state(state["generator"])
 
 
-def pre_optimise_radius(scene: Scene, ref_mask: torch.Tensor, cfg: dict) -> dict:
+def pre_optimise_radius(scene: Scene, ref_mask: torch.Tensor, cfg: dict, viewpoint: str = "given") -> dict:
     """Stage 1 (official ``train_cam.py``): radius (and, with ``camera.pre_lr_deg`` > 0, elevation and
-    azimuth: the official ``optim_location`` branch), L1 mask loss, geometry frozen."""
+    azimuth: the official ``optim_location`` branch), L1 mask loss, geometry frozen. The angles are learned
+    for every init (``camera.pre_angles = "always"``, the default) or only where the init's ``viewpoint`` is
+    ``"estimated"`` (``"estimated"``: a given camera is trusted; stage 1 would otherwise turn a correct camera
+    toward a wrong init shape's silhouette, 15.6 degrees on average on the base model's inits of 14 GSO objects,
+    docs/experiments/metta.md). The result says whether they were (``angles``)."""
     from .render import rasterize
     from .vcam import optimise_radius
 
     c = cfg["camera"]
     if c["pre_iters"] == 0:
-        return {"radius": float(scene.vcam.radius.detach()), "iters": 0, "losses": []}
+        return {"radius": float(scene.vcam.radius.detach()), "iters": 0, "losses": [], "angles": False}
     with torch.no_grad():
         _, verts, faces = scene.surface()
     if faces.shape[0] == 0:
         raise MethodFailed("metta: the fitted SDF has no zero crossing (surface lost before stage 1)")
     res = c["pre_res"]
     target = torch.nn.functional.interpolate(ref_mask[None, None].float(), size=(res, res), mode="area")[0, 0]
+    angles = c.get("pre_angles", "always") == "always" or viewpoint == "estimated"
     out = optimise_radius(scene.vcam, lambda cam: rasterize(verts, faces, cam, res).mask, (target > 0.5).float(),
                           iters=c["pre_iters"], lr=c["pre_lr"], window=c["pre_window"],
-                          angle_lr=float(c.get("pre_lr_deg", 0.0)))
+                          angle_lr=float(c.get("pre_lr_deg", 0.0)) if angles else 0.0)
     if not all(math.isfinite(out.get(k, 0.0)) for k in ("radius", "elevation", "azimuth")):
         raise MethodFailed("metta: the camera pre-optimisation diverged (non-finite radius or angle)")
     return {k: out[k] for k in ("radius", "elevation", "azimuth") if k in out} | {
-        "iters": out["iters"], "first_loss": out["losses"][0], "last_loss": out["losses"][-1]}
+        "iters": out["iters"], "first_loss": out["losses"][0], "last_loss": out["losses"][-1], "angles": "elevation" in out}
 
 
 def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_space: str, prior,

@@ -26,8 +26,8 @@ SCHEMA: dict[str, dict[str, type]] = {
     "geometry": {**{f"enc_{k}": t for k, t in _ENC.items()}, "hidden": int, "layers": int, "max_deform": float},
     "texture": {**{f"enc_{k}": t for k, t in _ENC.items()}, "hidden": int, "layers": int},
     "fit": {"steps": int, "lr": float, "batch": int, "surface_points": int},
-    "camera": {"pre_iters": int, "pre_lr": float, "pre_window": int, "pre_res": int, "pre_lr_deg": float, "lr_deg": float,
-               "learn_radius": bool, "radius_lr": float},
+    "camera": {"pre_iters": int, "pre_lr": float, "pre_window": int, "pre_res": int, "pre_lr_deg": float,
+               "pre_angles": str, "lr_deg": float, "learn_radius": bool, "radius_lr": float},
     "optim": {"iterations": int, "geo_lr": float, "geo_head_lr_factor": float, "tex_lr": float, "geo_schedule": float, "geo_lr_drop": float,
               "grad_clip": float, "render_res": int, "novel_views": int, "trace_every": int, "time_budget_s": float,
               "max_bad_steps": int, "max_face_growth": float, "foam_retries": int, "foam_lr_factor": float,
@@ -39,10 +39,18 @@ SCHEMA: dict[str, dict[str, type]] = {
 }
 
 
+PRE_ANGLES = ("always", "estimated")  # camera.pre_angles: which inits' viewpoints stage 1 calibrates (pre_lr_deg > 0)
+CHOICES = {("camera", "pre_angles"): PRE_ANGLES}
+
+
 def _section(name: str, keys: dict[str, type]) -> Field:
     num = {"range": (0, None)}
-    return Field(Table({k: Field(t, ABSENT, **(num if t in (int, float) else {})) for k, t in keys.items()},
-                       f"`[{name}]`"), REQUIRED if name != "meta" else ABSENT)
+
+    def field(k, t):
+        extra = {"choices": CHOICES[name, k]} if (name, k) in CHOICES else num if t in (int, float) else {}
+        return Field(t, ABSENT, **extra)
+
+    return Field(Table({k: field(k, t) for k, t in keys.items()}, f"`[{name}]`"), REQUIRED if name != "meta" else ABSENT)
 
 
 #: A hyper-parameter set file: every section but ``meta`` required; numbers finite and >= 0.

@@ -21,6 +21,11 @@ units, and the look-at target. Kinds (``make_init(name, **options)``):
 - ``method``: any registered method id (``svrbench.methods.registry``), e.g. the learned base
   model ``occnet-procedural-ours``; its mesh (loaded in its declared frame) and its predicted
   ``meta["elevation_deg"]`` / ``meta["azimuth_deg"]`` when present, else the view's angles.
+
+Each prediction says whether its viewpoint is the view's camera (``viewpoint = "given"``: ellipsoid at the
+camera, hull1v, a method without predicted angles) or an estimate (``"estimated"``: the canonical ellipsoid,
+precomputed, gt-perturbed, a method's predicted angles); stage 1 learns the angles of an estimated one
+(``camera.pre_angles``, :func:`svrbench.methods.metta.adapt.pre_optimise_radius`).
 """
 
 from __future__ import annotations
@@ -45,7 +50,9 @@ KINDS = ("ellipsoid", "hull1v", "precomputed", "gt-perturbed", "method")
 
 @dataclass(frozen=True)
 class InitialPrediction:
-    """Initial mesh (world frame) and viewpoint (degrees, world units); ``source`` names what made it."""
+    """Initial mesh (world frame) and viewpoint (degrees, world units); ``source`` names what made it;
+    ``viewpoint``: ``"given"`` (the view's camera angles) or ``"estimated"`` (predicted, read from a file,
+    perturbed or assumed: what stage 1's angle calibration is for, ``camera.pre_angles``)."""
 
     vertices: np.ndarray
     faces: np.ndarray
@@ -55,6 +62,7 @@ class InitialPrediction:
     target: tuple[float, float, float] = (0.0, 0.0, 0.0)
     source: str = ""
     meta: Mapping[str, object] = field(default_factory=dict)
+    viewpoint: str = "given"
 
 
 class Initialiser(Protocol):
@@ -68,13 +76,14 @@ def _camera(view, who: str):
     return check_view(view, who)
 
 
-def _pred(v, f, cam, source, elevation=None, azimuth=None, radius=None, **meta) -> InitialPrediction:
+def _pred(v, f, cam, source, elevation=None, azimuth=None, radius=None, viewpoint="given", **meta) -> InitialPrediction:
     v, f = np.asarray(v, np.float64), np.asarray(f, np.int64)
     if len(f) == 0 or len(v) == 0:
         raise MethodFailed(f"metta init {source}: the initial mesh is empty")
     return InitialPrediction(v, f, float(cam.elevation if elevation is None else elevation),
                              float(cam.azimuth if azimuth is None else azimuth),
-                             float(cam.radius if radius is None else radius), tuple(cam.target), source, meta)
+                             float(cam.radius if radius is None else radius), tuple(cam.target), source, meta,
+                             viewpoint)
 
 
 class EllipsoidInit:
@@ -93,7 +102,8 @@ class EllipsoidInit:
         s = trimesh.creation.icosphere(subdivisions=self.subdivisions)
         v = (np.asarray(s.vertices) * fit.semi) @ fit.axes.T + fit.centre
         el, az = (0.0, 0.0) if self.viewpoint == "canonical" else (None, None)
-        return _pred(v, s.faces, cam, f"ellipsoid(viewpoint={self.viewpoint})", el, az)
+        return _pred(v, s.faces, cam, f"ellipsoid(viewpoint={self.viewpoint})", el, az,
+                     viewpoint="estimated" if self.viewpoint == "canonical" else "given")
 
 
 class Hull1vInit:
@@ -137,7 +147,7 @@ class PrecomputedInit:
             inst = self.annotation[item]
             v, f = _load(self.root / inst["mesh"], self.frame)
             return _pred(v, f, cam, "precomputed(official annotation)", np.degrees(float(inst["elevation"])),
-                         np.degrees(float(inst["azimuth"])), None, mesh=str(self.root / inst["mesh"]))
+                         np.degrees(float(inst["azimuth"])), None, viewpoint="estimated", mesh=str(self.root / inst["mesh"]))
         mesh = next((self.root / f"{item}{s}" for s in (".glb", ".obj", ".ply") if (self.root / f"{item}{s}").is_file()),
                     None)
         side = self.root / f"{item}.json"
@@ -149,7 +159,8 @@ class PrecomputedInit:
         except (ValueError, KeyError, TypeError) as e:
             raise InputError(side, f"needs elevation_deg and azimuth_deg (numbers): {e}") from None
         v, f = _load(mesh, self.frame)
-        return _pred(v, f, cam, "precomputed", el, az, None if r is None else float(r), mesh=str(mesh))
+        return _pred(v, f, cam, "precomputed", el, az, None if r is None else float(r), viewpoint="estimated",
+                     mesh=str(mesh))
 
 
 class GtPerturbedInit:
@@ -174,7 +185,8 @@ class GtPerturbedInit:
         de, da, dr = self.d
         el = float(np.clip(cam.elevation + de, -89.0, 89.0))
         return _pred(v, f, cam, f"gt-perturbed(mesh={self.mesh}, d_elev={de}, d_azim={da}, d_radius={dr})",
-                     el, cam.azimuth + da, cam.radius * (1.0 + dr), perturbation_deg=[de, da], d_radius=dr)
+                     el, cam.azimuth + da, cam.radius * (1.0 + dr), viewpoint="estimated", perturbation_deg=[de, da],
+                     d_radius=dr)
 
 
 class MethodInit:
@@ -215,7 +227,7 @@ class MethodInit:
         meta = dict(rec.meta or {})
         el, az = meta.get("elevation_deg"), meta.get("azimuth_deg")
         return _pred(v, f, cam, f"method({self.method_id})", None if el is None else float(el),
-                     None if az is None else float(az), None,
+                     None if az is None else float(az), None, viewpoint="estimated" if el is not None else "given",
                      viewpoint_from="prediction" if el is not None else "view camera")
 
 

@@ -187,7 +187,7 @@ class MettaMethod:
         sw.lap("fit")
         ref_rgb, ref_mask = load_reference(view, cfg["optim"]["render_res"], dev)
         full_mask = torch.as_tensor(np.asarray(view.mask, np.float32), device=dev)
-        radius_pre = pre_optimise_radius(scene, full_mask, cfg)
+        radius_pre = pre_optimise_radius(scene, full_mask, cfg, init.viewpoint)
         sw.lap("radius_pre")
         prior = self._prior(view, ctx, dev)
 
@@ -230,6 +230,7 @@ class MettaMethod:
         meta = {
             "variant": self.id, "prior": self.prior_name, "prior_options": {k: v for k, v in self.prior_options.items()},
             "init": self.init_name, "init_source": init.source, "init_meta": dict(init.meta),
+            "init_viewpoint": init.viewpoint,
             "init_camera": cam0, "camera": {"elevation": el, "azimuth": az, "radius": r_n / norm.scale},
             "metric_scale": r_view_n / r_n,
             "preset": self.hparams_name, "config": cfg, "device": dev,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from svrbench.bench.core.errors import MethodFailed
+from svrbench.bench.core.errors import InputError, MethodFailed
 from svrbench.methods.metta.spec import VERSION
 
 torch.set_num_threads(1)  # see test_metta_shape.py
@@ -136,8 +136,11 @@ def test_stiff_cases_converge_or_fail_cleanly(sphere_item, tmp_path, case):
         assert str(e).startswith("metta") and len(str(e)) > 20
         return
     _finite_result(rec)
-    if case.startswith("elevation"):
-        assert abs(rec.meta["init_camera"]["elevation"]) == pytest.approx(80.0)
+    if case.startswith("elevation"):  # an estimated viewpoint: stage 1 calibrates it, toward the view's, never past the pole
+        start = max(-89.0, min(89.0, view.camera.elevation + STIFF[case]["init_options"]["d_elev"]))
+        el = rec.meta["init_camera"]["elevation"]
+        assert abs(start) == pytest.approx(80.0) and rec.meta["radius_pre"]["angles"] and abs(el) <= 89.0
+        assert abs(el - view.camera.elevation) <= abs(start - view.camera.elevation) + 1e-6
 
 
 def test_thin_structure(tmp_path):
@@ -192,6 +195,29 @@ def test_no_zero_crossing_is_surface_lost(sphere_item):
         adapt(scene, torch.ones(32, 32, 3), torch.ones(32, 32), "srgb", None, cfg)
 
 
+def test_stage1_learns_the_angles_of_an_estimated_viewpoint_only():
+    """camera.pre_angles = "estimated" (the CPU preset): a given camera keeps its angles in stage 1, an estimated
+    one is calibrated; "always" calibrates both; an unknown value is refused naming the key."""
+    from svrbench.methods.metta.adapt import build_scene, pre_optimise_radius
+    from svrbench.methods.metta.config import apply_overrides, load_hparams
+    from svrbench.methods.metta.vcam import VirtualCamera
+
+    target = torch.zeros(32, 32)
+    target[6:20, 14:30] = 1.0  # off-centre: the angles have a gradient
+    moved = {}
+    for mode, viewpoint in (("estimated", "given"), ("estimated", "estimated"), ("always", "given")):
+        cfg = apply_overrides(load_hparams("cpu"), {**TINY, "camera.pre_angles": mode, "camera.pre_iters": 5})
+        scene = build_scene(cfg, VirtualCamera(20.0, 30.0, 3.0, 49.1))
+        out = pre_optimise_radius(scene, target, cfg, viewpoint)
+        cam = (float(scene.vcam.elevation.detach()), float(scene.vcam.azimuth.detach()))
+        moved[mode, viewpoint] = (out["angles"], cam != (20.0, 30.0))
+    assert moved == {("estimated", "given"): (False, False), ("estimated", "estimated"): (True, True),
+                     ("always", "given"): (True, True)}
+    assert load_hparams("cpu")["camera"]["pre_angles"] == "estimated" and load_hparams("cpu")["camera"]["pre_lr_deg"] > 0
+    with pytest.raises(InputError, match="camera.pre_angles"):
+        apply_overrides(load_hparams("cpu"), {"camera.pre_angles": "sometimes"})
+
+
 def test_views_oracle_runs_and_needs_gt(sphere_item, tmp_path):
     from svrbench.methods.registry import get_method
 
@@ -231,6 +257,8 @@ def test_inits(sphere_item, tmp_path):
     (tmp_path / "pre" / "obj.json").write_text(json.dumps({"elevation_deg": 12.5, "azimuth_deg": 40.0}))
     q = make_init("precomputed", root=str(tmp_path / "pre")).predict(view, tmp_path, ctx)
     assert (q.elevation, q.azimuth, q.radius) == (12.5, 40.0, view.camera.radius)
+    assert (p.viewpoint, e.viewpoint, h.viewpoint, q.viewpoint) == ("estimated", "estimated", "given", "estimated")
+    assert make_init("ellipsoid").predict(view, tmp_path, ctx).viewpoint == "given"
     r = make_init("hull1v", profile="slab").predict(view, tmp_path, ctx)  # noqa: F841
     g = make_init("ellipsoid", subdivisions=2)  # noqa: F841
     # any registered method id as the init; its predicted elevation used when it reports one
