@@ -179,7 +179,8 @@ def pre_optimise_radius(scene: Scene, ref_mask: torch.Tensor, cfg: dict, viewpoi
     if not all(math.isfinite(out.get(k, 0.0)) for k in ("radius", "elevation", "azimuth")):
         raise MethodFailed("metta: the camera pre-optimisation diverged (non-finite radius or angle)")
     return {k: out[k] for k in ("radius", "elevation", "azimuth") if k in out} | {
-        "iters": out["iters"], "first_loss": out["losses"][0], "last_loss": out["losses"][-1], "angles": "elevation" in out}
+        "iters": out["iters"], "first_loss": out["losses"][0], "last_loss": out["losses"][-1],
+        "angles": "elevation" in out}
 
 
 def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_space: str, prior,

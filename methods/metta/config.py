@@ -50,7 +50,8 @@ def _section(name: str, keys: dict[str, type]) -> Field:
         extra = {"choices": CHOICES[name, k]} if (name, k) in CHOICES else num if t in (int, float) else {}
         return Field(t, ABSENT, **extra)
 
-    return Field(Table({k: field(k, t) for k, t in keys.items()}, f"`[{name}]`"), REQUIRED if name != "meta" else ABSENT)
+    return Field(Table({k: field(k, t) for k, t in keys.items()}, f"`[{name}]`"),
+                 REQUIRED if name != "meta" else ABSENT)
 
 
 #: A hyper-parameter set file: every section but ``meta`` required; numbers finite and >= 0.

@@ -136,7 +136,7 @@ def test_stiff_cases_converge_or_fail_cleanly(sphere_item, tmp_path, case):
         assert str(e).startswith("metta") and len(str(e)) > 20
         return
     _finite_result(rec)
-    if case.startswith("elevation"):  # an estimated viewpoint: stage 1 calibrates it, toward the view's, never past the pole
+    if case.startswith("elevation"):  # an estimated viewpoint: stage 1 calibrates it toward the view's, off the pole
         start = max(-89.0, min(89.0, view.camera.elevation + STIFF[case]["init_options"]["d_elev"]))
         el = rec.meta["init_camera"]["elevation"]
         assert abs(start) == pytest.approx(80.0) and rec.meta["radius_pre"]["angles"] and abs(el) <= 89.0
