@@ -62,7 +62,7 @@ def setup(item: str, dataset: str, root, d: float, overrides: dict, variant="met
     fit_sdf(scene.geometry, scene.grid.vertices, norm.to_norm(init.vertices), init.faces, f["steps"], f["lr"],
             f["batch"], f["surface_points"], 0)
     ref_rgb, ref_mask = load_reference(view, cfg["optim"]["render_res"], "cpu")
-    pre_optimise_radius(scene, torch.as_tensor(np.asarray(view.mask, np.float32)), cfg)
+    pre_optimise_radius(scene, torch.as_tensor(np.asarray(view.mask, np.float32)), cfg, init.viewpoint)
     prior = m._prior(view, ctx, "cpu")
     return scene, ref_rgb, ref_mask, prior, cfg, (float(view.camera.elevation), float(view.camera.azimuth)), view
 

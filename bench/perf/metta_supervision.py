@@ -148,7 +148,7 @@ def cmd_ceiling(a) -> dict:
     s1 = new_scene(int(cfg["grid"]["resolution"]))
     fit_sdf(s1.geometry, s1.grid.vertices, norm.to_norm(init.vertices), init.faces, cfg["fit"]["steps"],
             cfg["fit"]["lr"], cfg["fit"]["batch"], cfg["fit"]["surface_points"], 0)
-    pre = pre_optimise_radius(s1, torch.as_tensor(np.asarray(view.mask, np.float32)), cfg)
+    pre = pre_optimise_radius(s1, torch.as_tensor(np.asarray(view.mask, np.float32)), cfg, init.viewpoint)
     k = float(pre["radius"]) / r_true
     frames = {"init": 1.0, "stage1": k}
     row: dict = {"item": item.id, "dataset": a.dataset, "init": a.init, "hull_elevation": h_el,
