@@ -13,6 +13,10 @@ camera, the camera's elevation and azimuth both moved by ``--d`` degrees), CPU p
 - ``run``: the adaptation as configured (``--set`` overrides), per iteration the camera, its error and
   each term's camera gradient (the same per-term split as ``grad``), plus the geometry's face count.
 
+Stage 1 runs as the method runs it: since session 16 the CPU preset calibrates the angles of an estimated viewpoint
+(gt-perturbed is one), so ``grad``, ``profile`` and ``frozen`` start near the GT camera; ``--set camera.pre_lr_deg=0``
+keeps the full perturbation for stage 2 (the session 11 diagnosis).
+
 Prints one JSON object (and appends it to ``--out``).
 """
 
