@@ -147,7 +147,8 @@ class PrecomputedInit:
             inst = self.annotation[item]
             v, f = _load(self.root / inst["mesh"], self.frame)
             return _pred(v, f, cam, "precomputed(official annotation)", np.degrees(float(inst["elevation"])),
-                         np.degrees(float(inst["azimuth"])), None, viewpoint="estimated", mesh=str(self.root / inst["mesh"]))
+                         np.degrees(float(inst["azimuth"])), None, viewpoint="estimated",
+                         mesh=str(self.root / inst["mesh"]))
         mesh = next((self.root / f"{item}{s}" for s in (".glb", ".obj", ".ply") if (self.root / f"{item}{s}").is_file()),
                     None)
         side = self.root / f"{item}.json"
