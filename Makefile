@@ -10,7 +10,7 @@ APT_PACKAGES := libllvm19 libosmesa6 libusb-1.0-0 libegl1 libegl-mesa0 libgl1-me
 # Makefile (a fresh clone, a changed dependency); `make setup` always runs and renews the stamp.
 STAMP := $(VENV)/.svrbench-setup
 
-.PHONY: setup test bench bench-default-report bench-metta-run bench-metta clean train-base train-pifu
+.PHONY: setup test bench bench-default-report bench-metta-run bench-metta clean train-base train-pifu train-depth
 
 $(STAMP): pyproject.toml Makefile
 	@echo "$(STAMP) is missing or older than pyproject.toml / Makefile: running make setup first"
@@ -64,6 +64,11 @@ train-base:
 # the same 3,200 procedural views with 6,144 labelled query points each (~3 min), 48 epochs, one torch thread.
 train-pifu:
 	$(PY) -m svrbench.methods.learned.pifu_train --id pifu-procedural-ours --shapes 3200 --held-out 200 --epochs 48 --batch 16 --points 1024 --uniform-share 0.5 --lr 2e-3 --seed 0 --threads 1
+
+# Reproduce the two-depth silhouette model (methods/learned/weights/depthhull-procedural-ours.*) from scratch:
+# the same 3,200 procedural views with each crop pixel's near / far surface depth (~3 min), 30 epochs, one torch thread.
+train-depth:
+	$(PY) -m svrbench.methods.learned.depth_train --id depthhull-procedural-ours --shapes 3200 --held-out 200 --epochs 30 --batch 16 --width 24 --lr 2e-3 --seed 0 --threads 1
 
 clean:
 	rm -rf runs .pytest_cache

@@ -1,5 +1,5 @@
 """Feed-forward image-to-3D methods run by onnxruntime (no torch): the generic ``onnx`` adapter and
-the shipped ``occnet-procedural-ours`` and ``pifu-procedural-ours`` models.
+the shipped ``occnet-procedural-ours``, ``pifu-procedural-ours`` and ``depthhull-procedural-ours`` models.
 
 Pipeline for one view (spec fields in ``onnx_spec``):
 
@@ -10,6 +10,8 @@ Pipeline for one view (spec fields in ``onnx_spec``):
    ``points`` outputs are splatted into a 64³ grid over their bbox, closed, filled, then meshed.
    ``query_logits`` (implicit) models get the view vector of the input camera (``pifu_data.view_vector``)
    and the ``grid``³ voxel centres as query points, in chunks; the logits grid is meshed as above.
+   ``depth_interval`` models return near / far depth maps of the crop; ``depth_carve`` cuts the view's
+   silhouette cone to them on a ``grid``³ lattice, smoothed by :data:`DEPTH_SMOOTH` voxels and meshed.
 3. Placement in the canonical frame (+Y up). The model's frame is normalised: the object's bbox
    centred at the origin, its longest side 1. ``frame = "view-aligned"``: world up kept, the input
    camera at azimuth 0 (+Z), so the mesh is rotated by the view camera's azimuth about +Y;
@@ -56,6 +58,8 @@ from svrbench.methods.base import MethodInfo, Reconstruction
 SHIPPED_ID = "occnet-procedural-ours"
 SHIPPED_SPEC = Path(__file__).resolve().parent / "weights" / f"{SHIPPED_ID}.toml"
 PIFU_ID = "pifu-procedural-ours"
+DEPTH_ID = "depthhull-procedural-ours"
+DEPTH_SMOOTH = 0.7  # voxels: the Gaussian on a depth_interval carve before marching cubes (as hull1v's)
 
 
 #: largest grid side after upsampling (cells): 512^3 float32 is 0.5 GB
@@ -186,6 +190,8 @@ class OnnxMethod:
         x = to_tensor(crgb, cmask, s.channels, s.mean, s.std)
         if s.kind == "query_logits":
             return self._query_grid(x, mask, camera), None
+        if s.kind == "depth_interval":
+            return self._depth_grid(x, cmask, mask, camera), None
         names = [self._out] + ([s.elevation_output] if s.elevation_output else [])
         res = self._sess.run(names, {self._in: x})
         out = np.asarray(res[0], np.float32)
@@ -200,18 +206,34 @@ class OnnxMethod:
                 raise InputError(s.model, f"grid output {self._out!r} has shape {res[0].shape}; need (1,1,n,n,n)")
         return out, el
 
-    def _query_grid(self, x: np.ndarray, mask: np.ndarray, camera, chunk: int = 65536) -> np.ndarray:
-        """(n,n,n) logits of an implicit model at the ``grid``³ voxel centres over [-bounds, bounds]³."""
+    def _view(self, mask: np.ndarray, camera) -> np.ndarray:
+        """(4,) ``pifu_data.view_vector`` of the view's camera (without one, elevation 20 deg, fov 49.1 deg)."""
         from svrbench.bench.core.camera import Camera
 
-        from .data import grid_points
         from .pifu_data import view_vector
 
-        s = self.spec
         if camera is None:
             h, w = mask.shape
             camera = Camera(20.0, 0.0, 1.0, 49.1, w, h)
-        view = view_vector(camera, mask, s.fg_ratio)[None]
+        return view_vector(camera, mask, self.spec.fg_ratio)
+
+    def _depth_grid(self, x: np.ndarray, crop_mask: np.ndarray, mask: np.ndarray, camera) -> np.ndarray:
+        """(n,n,n) {0,1} occupancy of a two-depth model's output (``depth_carve``)."""
+        from .depth_carve import carve
+
+        s = self.spec
+        out = np.asarray(self._sess.run([self._out], {self._in: x})[0], np.float32)
+        if out.shape != (1, 2, s.size, s.size) or not np.isfinite(out).all():
+            raise InputError(s.model, f"depth output has shape {out.shape} (need (1, 2, {s.size}, {s.size})) "
+                                      "or non-finite values")
+        return carve(out[0], crop_mask, self._view(mask, camera), mask, s.fg_ratio, s.grid, s.bounds)
+
+    def _query_grid(self, x: np.ndarray, mask: np.ndarray, camera, chunk: int = 65536) -> np.ndarray:
+        """(n,n,n) logits of an implicit model at the ``grid``³ voxel centres over [-bounds, bounds]³."""
+        from .data import grid_points
+
+        s = self.spec
+        view = self._view(mask, camera)[None]
         pts = grid_points(s.grid, s.bounds).astype(np.float32)
         out = np.empty(len(pts), np.float32)
         for a in range(0, len(pts), chunk):
@@ -224,6 +246,9 @@ class OnnxMethod:
     def mesh_model_frame(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Vertices (model frame, as the model places them) and faces of the raw output."""
         s = self.spec
+        if s.kind == "depth_interval":
+            step = 2 * s.bounds / s.grid
+            return occupancy_mesh(out, -s.bounds + step / 2, step, DEPTH_SMOOTH, s.id)
         if s.kind == "points":
             occ, origin, step = _points_grid(out)
         else:
@@ -298,3 +323,9 @@ def PixelAlignedProcedural(spec: str | None = None, fill: float | None = None) -
     """The shipped pixel-aligned implicit model ``pifu-procedural-ours`` (``pifu_model``), or a
     retrained one (``spec``). Raises WeightsUnavailable when the weights are not there."""
     return _shipped(PIFU_ID, "train-pifu", spec, fill)
+
+
+def TwoDepthProcedural(spec: str | None = None, fill: float | None = None) -> OnnxMethod:
+    """The shipped two-depth silhouette model ``depthhull-procedural-ours`` (``depth_model``), or a
+    retrained one (``spec``). Raises WeightsUnavailable when the weights are not there."""
+    return _shipped(DEPTH_ID, "train-depth", spec, fill)

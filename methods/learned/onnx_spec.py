@@ -20,19 +20,23 @@ A spec file (paths relative to the spec's folder)::
 
     [output]
     kind = "occupancy"              # occupancy (prob.) | occupancy_logits | sdf | points | query_logits
+                                    # | depth_interval
     name = "occ"                    # default: the model's first output
     bounds = 0.55                   # grid voxel centres span [-b, b]^3 (grid kinds)
     threshold = 0.5                 # inside: value > threshold (sdf: value < threshold)
     frame = "view-aligned"          # view-aligned | object (see onnx_method)
     elevation = "elevation"         # optional output: predicted camera elevation, degrees
     upsample = 2                    # trilinear upsampling before marching cubes (grid kinds)
-    grid = 64                       # query_logits: logits queried at grid^3 voxel centres over [-b, b]^3
+    grid = 64                       # query_logits / depth_interval: the grid^3 voxel centres over [-b, b]^3
     radius_over_side = 1.45         # optional: camera radius / the object's longest side in training;
                                     # absent: the scale comes from the mask's fill (see onnx_method)
 
 Grid outputs are (1, 1, n, n, n) or (1, n, n, n) indexed (x, y, z); points are (1, N, 3) or (N, 3);
 ``query_logits`` models take the image, the view vector and query points and return (1, N) logits
-(an implicit model: the adapter queries a ``grid``³ lattice in chunks and meshes it as a grid).
+(an implicit model: the adapter queries a ``grid``³ lattice in chunks and meshes it as a grid);
+``depth_interval`` models take the image and return (1, 2, S, S) near / far depths per crop pixel in
+the camera-normalised frame of ``pifu_data`` (``depth_carve`` cuts the silhouette cone to them on a
+``grid``³ lattice).
 Every error is an :class:`InputError` naming the spec file and the key (:data:`ONNX_SPEC`).
 """
 
@@ -44,7 +48,7 @@ from typing import Mapping
 
 from svrbench.bench.core.schema import ABSENT, REQUIRED, Field, Table, validate
 
-KINDS = ("occupancy", "occupancy_logits", "sdf", "points", "query_logits")
+KINDS = ("occupancy", "occupancy_logits", "sdf", "points", "query_logits", "depth_interval")
 FRAMES = ("view-aligned", "object")
 CHANNELS = ("rgb", "rgba")
 
@@ -119,7 +123,8 @@ ONNX_SPEC = Table({
         "points": Field(doc="query_logits: the (B,N,3) query-point input", **_STR),
     }, "The model's input."), {}),
     "output": Field(Table({
-        "kind": Field(str, REQUIRED, "occupancy (probability) | occupancy_logits | sdf | points | query_logits",
+        "kind": Field(str, REQUIRED, "occupancy (probability) | occupancy_logits | sdf | points | query_logits | "
+                      "depth_interval",
                       choices=KINDS),
         "name": Field(doc="default: the model's first output", **_STR),
         "bounds": Field(float, 0.5, "grid voxel centres span [-b, b]^3 (grid kinds)", range=(1e-6, 1e6)),
@@ -127,7 +132,8 @@ ONNX_SPEC = Table({
         "frame": Field(str, "view-aligned", "see onnx_method", choices=FRAMES),
         "elevation": Field(doc="optional output: predicted camera elevation (degrees)", **_STR),
         "upsample": Field(int, 2, "trilinear upsampling before marching cubes (grid kinds)", range=(1, 8)),
-        "grid": Field(int, 64, "query_logits: the lattice side queried over [-bounds, bounds]^3", range=(4, 256)),
+        "grid": Field(int, 64, "query_logits / depth_interval: the lattice side over [-bounds, bounds]^3",
+                      range=(4, 256)),
         "radius_over_side": Field(float, ABSENT, "camera radius / the object's longest side in training (absent: "
                                   "the scale comes from the mask's fill)", range=(1e-3, 1e3)),
     }, "The model's output."), REQUIRED),
@@ -139,7 +145,8 @@ def parse_spec(d: Mapping, base_dir: str | Path = ".", where: str = "onnx spec")
     v = validate(ONNX_SPEC, d, where)
     base, inp, out = Path(base_dir), v["input"], v["output"]
     nc = len(inp["channels"])
-    default_thr = {"occupancy": 0.5, "occupancy_logits": 0.0, "sdf": 0.0, "points": 0.0, "query_logits": 0.0}[out["kind"]]
+    default_thr = {"occupancy": 0.5, "occupancy_logits": 0.0, "sdf": 0.0, "points": 0.0, "query_logits": 0.0,
+                   "depth_interval": 0.0}[out["kind"]]
     return OnnxSpec(
         id=v["id"], model=(base / v["model"]).resolve(), input_name=inp.get("name"), size=inp["size"],
         channels=inp["channels"], mean=tuple(inp.get("mean", (0.0,) * nc)), std=tuple(inp.get("std", (1.0,) * nc)),

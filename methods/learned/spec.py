@@ -1,4 +1,4 @@
-"""``onnx``, ``occnet-procedural-ours`` and ``pifu-procedural-ours`` declared as data (read by the registry without importing
+"""``onnx``, ``occnet-procedural-ours``, ``pifu-procedural-ours`` and ``depthhull-procedural-ours`` declared as data (read by the registry without importing
 onnxruntime or :mod:`.onnx_method`)."""
 
 from svrbench.methods.base import MethodSpec
@@ -15,6 +15,12 @@ SPECS = (
                kind="ours", description="ours, not a paper's model: pixel-aligned implicit occupancy (PIFu-style "
                                         "image features at projected 3D points, 64^3 queries) trained on procedural "
                                         "shapes (ONNX)",
+               options={"spec": "another ONNX spec TOML (default: the shipped weights/)",
+                        "fill": "force the fill rule at this fill"}, **_COMMON),
+    MethodSpec(id="depthhull-procedural-ours", target="svrbench.methods.learned.onnx_method:TwoDepthProcedural",
+               kind="ours", description="ours, not a paper's model: the silhouette cone cut along each pixel's ray "
+                                        "to a near and a far depth predicted by a U-Net trained on procedural shapes "
+                                        "(ONNX)",
                options={"spec": "another ONNX spec TOML (default: the shipped weights/)",
                         "fill": "force the fill rule at this fill"}, **_COMMON),
     MethodSpec(id="onnx", target="svrbench.methods.learned.onnx_method:OnnxMethod", kind="adapter",

@@ -1,0 +1,196 @@
+"""Train the two-depth model on the CPU and export it as ONNX with its training record.
+
+``python -m svrbench.methods.learned.depth_train`` (``make train-depth``): generates (or reads from the
+cache) ``depth_data``'s set, holds out its last ``held_out`` shapes, trains :class:`depth_model.TwoDepthNet`
+with AdamW and a one-cycle schedule (L1 on the near and far depths of the crop pixels whose ray hits the
+shape), and writes ``<out>/<id>.onnx``, ``<id>.json`` (configs, seed, data hash, git commit, loss curve,
+held-out depth errors, torch vs onnxruntime difference, the ONNX sha256) and ``<id>.toml`` (the spec the
+ONNX adapter loads; output kind ``depth_interval``). Augmentation: a left-right flip of the image and its
+depth maps (the frame is mirror-symmetric in x; depths do not change), and ``recolour`` (``pifu_train``).
+Deterministic for a seed, like ``train``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .data import DataConfig
+from .depth_data import DepthDataConfig, ensure_data
+from .pifu_data import CAM_DIST
+from .pifu_train import recolour
+from .train import NORM_MEAN, NORM_STD, WEIGHTS_DIR, _progress_fn, git_commit, record_head, spec_head, write_artifacts
+
+
+@dataclass(frozen=True)
+class DepthTrainConfig:
+    id: str = "depthhull-procedural-ours"
+    data: DepthDataConfig = field(default_factory=DepthDataConfig)
+    held_out: int = 200
+    epochs: int = 30
+    batch: int = 16
+    recolour: float = 0.0
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    seed: int = 0
+    threads: int = 1
+    width: int = 32
+    grid: int = 112  # inference lattice side (the spec's output.grid)
+    bounds: float = 0.7  # the lattice spans [-bounds, bounds]^3 model units
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["data"] = self.data.to_dict()
+        return d
+
+
+def _batch(arrays, idx, flip=None):
+    """Normalised images (B,4,S,S), depths (B,2,S,S) and hit masks (B,1,S,S)."""
+    import torch
+
+    x = (torch.from_numpy(arrays["x"][idx]).permute(0, 3, 1, 2).float() / 255.0 - NORM_MEAN) / NORM_STD
+    depth = torch.from_numpy(arrays["depth"][idx].astype(np.float32))
+    hit = torch.from_numpy(arrays["hit"][idx])[:, None].float()
+    if flip is not None and bool(flip.any()):
+        x[flip], depth[flip], hit[flip] = x[flip].flip(-1), depth[flip].flip(-1), hit[flip].flip(-1)
+    return x, depth, hit
+
+
+def masked_l1(pred, target, hit):
+    """Mean |pred - target| over the hit pixels of both maps (model units)."""
+    return ((pred - target).abs() * hit).sum() / (2 * hit.sum()).clamp_min(1.0)
+
+
+def evaluate(model, arrays, idx, batch=32) -> dict:
+    """Held-out mean absolute error of near, far and thickness over hit pixels (model units)."""
+    import torch
+
+    model.eval()
+    err = np.zeros(3)
+    n = 0.0
+    with torch.no_grad():
+        for s in range(0, len(idx), batch):
+            x, d, hit = _batch(arrays, idx[s:s + batch])
+            p = model(x)
+            h = hit[:, 0]
+            for k, (a, b) in enumerate(((p[:, 0], d[:, 0]), (p[:, 1], d[:, 1]),
+                                        (p[:, 1] - p[:, 0], d[:, 1] - d[:, 0]))):
+                err[k] += float(((a - b).abs() * h).sum())
+            n += float(h.sum())
+    return {"n": len(idx), "near_mae": err[0] / n, "far_mae": err[1] / n, "thickness_mae": err[2] / n,
+            "units": "model units (camera at distance 1.45 from the origin; an object's longest side is about 1)"}
+
+
+def train(cfg: DepthTrainConfig, out_dir=WEIGHTS_DIR, cache_dir=None, log=print) -> dict:
+    """Run the whole pipeline (module docstring); returns the training record."""
+    import torch
+
+    from .depth_model import TwoDepthNet, export_onnx
+    from .model import n_params
+
+    t_start = time.perf_counter()
+    code_version = git_commit()
+    n_all = cfg.data.base.n_shapes
+    arrays, meta = ensure_data(cfg.data, cache_dir, progress=_progress_fn("data", n_all, sys.stderr.isatty(), log))
+    t_data = time.perf_counter() - t_start
+    if not 0 < cfg.held_out < n_all:
+        raise ValueError(f"held_out must be in 1..{n_all - 1}")
+    n_tr = n_all - cfg.held_out
+    val = np.arange(n_tr, n_all)
+
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    torch.use_deterministic_algorithms(True)
+    model = TwoDepthNet(cfg.data.base.input_size, cfg.width)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps = (n_tr + cfg.batch - 1) // cfg.batch
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.epochs * steps, pct_start=0.15)
+    g = torch.Generator().manual_seed(cfg.seed)
+    curve, t0 = [], time.perf_counter()
+    for ep in range(cfg.epochs):
+        model.train()
+        perm = torch.randperm(n_tr, generator=g).numpy()
+        flips = torch.rand(n_tr, generator=g) < 0.5
+        tot, seen = 0.0, 0
+        for s in range(0, n_tr, cfg.batch):
+            idx = np.sort(perm[s:s + cfg.batch])
+            x, d, hit = _batch(arrays, idx, flips[s:s + cfg.batch])
+            if cfg.recolour > 0:
+                recolour(x, g, cfg.recolour)
+            loss = masked_l1(model(x), d, hit)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            tot += loss.item() * len(idx)
+            seen += len(idx)
+        curve.append({"epoch": ep + 1, "l1": tot / seen, "elapsed_s": time.perf_counter() - t0})
+        log(f"epoch {ep + 1}/{cfg.epochs} l1 {tot / seen:.4f} {curve[-1]['elapsed_s']:.0f}s")
+    t_train = time.perf_counter() - t0
+    metrics = evaluate(model, arrays, val)
+    log(f"held-out: near {metrics['near_mae']:.4f}, far {metrics['far_mae']:.4f}, thickness "
+        f"{metrics['thickness_mae']:.4f} (model units, n={metrics['n']})")
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    onnx_path = out / f"{cfg.id}.onnx"
+    export_onnx(model, onnx_path, cfg.data.base.input_size)
+    diff = onnx_diff(model, onnx_path, arrays, val[:4])
+    record = {**record_head(cfg, meta, code_version, torch.__version__, n_params(model), n_tr),
+              "loss_curve": curve, "held_out": metrics, "onnx_vs_torch_max_abs_diff": diff,
+              "timings_s": {"data": t_data, "train": t_train, "total": time.perf_counter() - t_start}}
+    return write_artifacts(onnx_path, record, lambda r: spec_toml(cfg, r), log)
+
+
+def spec_toml(cfg: DepthTrainConfig, record: dict) -> str:
+    """The ONNX adapter spec of the exported model (see ``onnx_spec``)."""
+    d = cfg.data.base
+    return "\n".join(spec_head(cfg, "svrbench.methods.learned.depth_train", record, d.input_size, d.fg_ratio) + [
+        "",
+        "[output]", 'kind = "depth_interval"', 'name = "depth"', f"bounds = {cfg.bounds}", f"grid = {cfg.grid}",
+        'frame = "view-aligned"',
+        f"radius_over_side = {CAM_DIST}  # the model frame's camera distance (pifu_data.CAM_DIST)",
+        "", ""])
+
+
+def onnx_diff(model, path, arrays, idx) -> float:
+    import onnxruntime as ort
+    import torch
+
+    x, _, _ = _batch(arrays, idx)
+    with torch.no_grad():
+        ref = model.eval()(x).numpy()
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    return float(np.abs(ref - sess.run(None, {"image": x.numpy()})[0]).max())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    c = DepthTrainConfig()
+    ap.add_argument("--id", default=c.id)
+    ap.add_argument("--shapes", type=int, default=c.data.base.n_shapes, help="shapes generated (incl. held-out)")
+    ap.add_argument("--held-out", type=int, default=c.held_out)
+    ap.add_argument("--epochs", type=int, default=c.epochs)
+    ap.add_argument("--batch", type=int, default=c.batch)
+    ap.add_argument("--recolour", type=float, default=c.recolour, help="appearance augmentation probability")
+    ap.add_argument("--lr", type=float, default=c.lr)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=c.threads)
+    ap.add_argument("--width", type=int, default=c.width)
+    ap.add_argument("--out", default=str(WEIGHTS_DIR))
+    ap.add_argument("--cache-dir", default=None)
+    a = ap.parse_args(argv)
+    cfg = replace(c, id=a.id, data=DepthDataConfig(base=DataConfig(n_shapes=a.shapes)), held_out=a.held_out,
+                  epochs=a.epochs, batch=a.batch, recolour=a.recolour, lr=a.lr, seed=a.seed, threads=a.threads,
+                  width=a.width)
+    train(cfg, a.out, a.cache_dir, log=lambda s: print(s, flush=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
