@@ -10,9 +10,6 @@ camera (the last hit). Depths are along the view axis relative to the origin, in
 ``pifu_data.camera_projection`` measures them (negative: in front of the origin); the ray leaves the
 camera at depth ``-CAM_DIST``.
 
-:func:`inflation_prior` is the network's fifth input channel: ``hull1v``'s round depth profile of the crop's
-mask (the half-thickness of an inflated silhouette), in model units.
-
 Arrays (cached under ``<cache>/learned/depth-<config hash>/``, ``data.npz`` and ``meta.json``): x
 (N,S,S,4) u8 (the network input), view (N,4) f32 (``pifu_data.view_vector``), depth (N,2,S,S) f16
 (near, far; 0 where no ray hit), hit (N,S,S) bool (the ray hit the mesh), elevation (N,) f32.
@@ -80,18 +77,6 @@ def near_far(vm: np.ndarray, f: np.ndarray, view: np.ndarray, size: int, dist: f
     near = np.where(hit, t_near - dist, 0.0)
     far = np.where(hit, far_t - t_back - dist, 0.0)
     return np.stack([near, far]).reshape(2, size, size), hit.reshape(size, size)
-
-
-def inflation_prior(crop_mask: np.ndarray, view: np.ndarray, dist: float = CAM_DIST) -> np.ndarray:
-    """(S,S) float32 half-thickness (model units, 0 off the mask) of ``hull1v``'s round profile of the crop's
-    mask (S,S): ``sqrt(2 r d - d²)`` crop pixels (``d`` the distance to the background, ``r`` its maximum),
-    times the model units a crop pixel spans at the origin's depth, ``2 dist / (k S)`` (``k = view[1]``)."""
-    from svrbench.methods.hull1v import depth_prior_px
-
-    m = np.asarray(crop_mask, bool)
-    if not m.any():
-        return np.zeros(m.shape, np.float32)
-    return (depth_prior_px(m, None, "round") * (2.0 * dist / (float(view[1]) * m.shape[0]))).astype(np.float32)
 
 
 def make_sample(cfg: DepthDataConfig, index: int) -> dict:

@@ -1,7 +1,6 @@
 """The two-depth network (torch; training, export and tests only -- inference runs ONNX).
 
-``TwoDepthNet``: input ``image`` (B,4,S,S) (the cropped RGB + mask of ``preprocess``, normalised; with
-``prior``, (B,5,S,S): the fifth channel ``depth_data.inflation_prior``, model units, not normalised); output
+``TwoDepthNet``: input ``image`` (B,4,S,S) (the cropped RGB + mask of ``preprocess``, normalised); output
 ``depth`` (B,2,S,S): the near and far surface depth of each crop pixel's ray, along the view axis
 relative to the origin of ``pifu_data``'s camera-normalised frame, in model units (``depth_data``).
 
@@ -9,9 +8,7 @@ A U-Net: a 3x3 convolution block at S x S, stride-2 blocks (3x3, BatchNorm, ReLU
 to 8x down to 4x4, a global code of the 4x4 level (a linear layer, ReLU) added back to it, then bilinear
 2x upsampling, concatenation with the encoder level of the same size and a 3x3 block, up to S x S; a
 1x1 convolution gives the centre ``c`` and a raw thickness ``r``. Near = ``c - h``, far = ``c + h`` with
-``h = softplus(r) * SCALE``, so far >= near by construction; with ``prior``, ``h = h0 * exp(clamp(r, -3, 3))``
-(``h0`` the fifth channel): the network scales the inflated silhouette's thickness instead of inventing one,
-so where it knows nothing (``r = 0``) it falls back to ``hull1v``'s profile.
+``h = softplus(r) * SCALE``, so far >= near by construction.
 """
 
 from __future__ import annotations
@@ -30,10 +27,8 @@ def _block(ci, co, stride):
 
 
 class TwoDepthNet(nn.Module):
-    def __init__(self, input_size: int = 64, width: int = 32, latent: int = 256, prior: bool = False):
+    def __init__(self, input_size: int = 64, width: int = 32, latent: int = 256, in_channels: int = 4):
         super().__init__()
-        self.prior = bool(prior)
-        in_channels = 5 if self.prior else 4
         n_down = int(round(math.log2(input_size / 4)))
         if 4 * 2 ** n_down != input_size:
             raise ValueError(f"input_size must be 4 * 2^k, got {input_size}")
@@ -57,19 +52,15 @@ class TwoDepthNet(nn.Module):
             h = up(torch.cat([h, skip], 1))
         raw = self.head(h)
         c = raw[:, 0:1] * SCALE
-        if self.prior:
-            half = image[:, 4:5] * torch.exp(raw[:, 1:2].clamp(-3.0, 3.0))
-        else:
-            half = F.softplus(raw[:, 1:2]) * SCALE
+        half = F.softplus(raw[:, 1:2]) * SCALE
         return torch.cat([c - half, c + half], 1)
 
 
 def export_onnx(model: nn.Module, path, input_size: int, opset: int = 17) -> None:
-    """Write ``model`` (eval mode) as ONNX: input ``image`` (B,4 or 5,S,S), output ``depth`` (B,2,S,S); batch
+    """Write ``model`` (eval mode) as ONNX: input ``image`` (B,4,S,S), output ``depth`` (B,2,S,S); batch
     dynamic; initializers keep ``state_dict`` names."""
     model.eval()
-    n_in = 5 if getattr(model, "prior", False) else 4
-    torch.onnx.export(model, (torch.zeros(1, n_in, input_size, input_size),), str(path), input_names=["image"],
+    torch.onnx.export(model, (torch.zeros(1, 4, input_size, input_size),), str(path), input_names=["image"],
                       output_names=["depth"], dynamic_axes={"image": {0: "batch"}, "depth": {0: "batch"}},
                       opset_version=opset, dynamo=False, training=torch.onnx.TrainingMode.PRESERVE,
                       do_constant_folding=False)

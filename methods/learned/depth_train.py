@@ -5,8 +5,7 @@ cache) ``depth_data``'s set, holds out its last ``held_out`` shapes, trains :cla
 with AdamW and a one-cycle schedule (L1 on the near and far depths of the crop pixels whose ray hits the
 shape), and writes ``<out>/<id>.onnx``, ``<id>.json`` (configs, seed, data hash, git commit, loss curve,
 held-out depth errors, torch vs onnxruntime difference, the ONNX sha256) and ``<id>.toml`` (the spec the
-ONNX adapter loads; output kind ``depth_interval``). With ``prior`` the network takes
-``depth_data.inflation_prior`` as a fifth channel and scales it (``depth_model``). Augmentation: a left-right flip of the image and its
+ONNX adapter loads; output kind ``depth_interval``). Augmentation: a left-right flip of the image and its
 depth maps (the frame is mirror-symmetric in x; depths do not change), and ``recolour`` (``pifu_train``).
 Deterministic for a seed, like ``train``.
 """
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .data import DataConfig
-from .depth_data import DepthDataConfig, ensure_data, inflation_prior
+from .depth_data import DepthDataConfig, ensure_data
 from .pifu_data import CAM_DIST
 from .pifu_train import recolour
 from .train import NORM_MEAN, NORM_STD, WEIGHTS_DIR, _progress_fn, git_commit, record_head, spec_head, write_artifacts
@@ -41,7 +40,6 @@ class DepthTrainConfig:
     seed: int = 0
     threads: int = 1
     width: int = 32
-    prior: bool = False  # the inflation prior as a fifth input channel, its thickness scaled (depth_model)
     grid: int = 112  # inference lattice side (the spec's output.grid)
     bounds: float = 0.7  # the lattice spans [-bounds, bounds]^3 model units
 
@@ -51,20 +49,11 @@ class DepthTrainConfig:
         return d
 
 
-def add_prior(arrays: dict) -> dict:
-    """``arrays`` with ``prior`` (N,S,S) f32: each crop's ``inflation_prior``."""
-    masks = arrays["x"][..., 3] > 127
-    return {**arrays, "prior": np.stack([inflation_prior(m, v) for m, v in zip(masks, arrays["view"])])}
-
-
 def _batch(arrays, idx, flip=None):
-    """Images (B,4,S,S) normalised (B,5,S,S with the raw ``prior`` channel when ``arrays`` has it), depths
-    (B,2,S,S) and hit masks (B,1,S,S)."""
+    """Normalised images (B,4,S,S), depths (B,2,S,S) and hit masks (B,1,S,S)."""
     import torch
 
     x = (torch.from_numpy(arrays["x"][idx]).permute(0, 3, 1, 2).float() / 255.0 - NORM_MEAN) / NORM_STD
-    if "prior" in arrays:
-        x = torch.cat([x, torch.from_numpy(arrays["prior"][idx])[:, None]], 1)
     depth = torch.from_numpy(arrays["depth"][idx].astype(np.float32))
     hit = torch.from_numpy(arrays["hit"][idx])[:, None].float()
     if flip is not None and bool(flip.any()):
@@ -113,13 +102,11 @@ def train(cfg: DepthTrainConfig, out_dir=WEIGHTS_DIR, cache_dir=None, log=print)
         raise ValueError(f"held_out must be in 1..{n_all - 1}")
     n_tr = n_all - cfg.held_out
     val = np.arange(n_tr, n_all)
-    if cfg.prior:
-        arrays = add_prior(arrays)
 
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     torch.use_deterministic_algorithms(True)
-    model = TwoDepthNet(cfg.data.base.input_size, cfg.width, prior=cfg.prior)
+    model = TwoDepthNet(cfg.data.base.input_size, cfg.width)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps = (n_tr + cfg.batch - 1) // cfg.batch
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.epochs * steps, pct_start=0.15)
@@ -163,8 +150,7 @@ def train(cfg: DepthTrainConfig, out_dir=WEIGHTS_DIR, cache_dir=None, log=print)
 def spec_toml(cfg: DepthTrainConfig, record: dict) -> str:
     """The ONNX adapter spec of the exported model (see ``onnx_spec``)."""
     d = cfg.data.base
-    return "\n".join(spec_head(cfg, "svrbench.methods.learned.depth_train", record, d.input_size, d.fg_ratio,
-                               cfg.prior) + [
+    return "\n".join(spec_head(cfg, "svrbench.methods.learned.depth_train", record, d.input_size, d.fg_ratio) + [
         "",
         "[output]", 'kind = "depth_interval"', 'name = "depth"', f"bounds = {cfg.bounds}", f"grid = {cfg.grid}",
         'frame = "view-aligned"',
@@ -196,13 +182,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=c.threads)
     ap.add_argument("--width", type=int, default=c.width)
-    ap.add_argument("--prior", action="store_true", help="the inflation prior as a fifth channel (depth_model)")
     ap.add_argument("--out", default=str(WEIGHTS_DIR))
     ap.add_argument("--cache-dir", default=None)
     a = ap.parse_args(argv)
     cfg = replace(c, id=a.id, data=DepthDataConfig(base=DataConfig(n_shapes=a.shapes)), held_out=a.held_out,
                   epochs=a.epochs, batch=a.batch, recolour=a.recolour, lr=a.lr, seed=a.seed, threads=a.threads,
-                  width=a.width, prior=a.prior)
+                  width=a.width)
     train(cfg, a.out, a.cache_dir, log=lambda s: print(s, flush=True))
     return 0
 

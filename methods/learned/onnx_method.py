@@ -4,8 +4,7 @@ the shipped ``occnet-procedural-ours``, ``pifu-procedural-ours`` and ``depthhull
 Pipeline for one view (spec fields in ``onnx_spec``):
 
 1. Crop: mask -> bbox -> square of side ``bbox / fg_ratio`` -> ``size``² (``preprocess``), then
-   ``(x - mean) / std`` per channel, RGB (+ mask for ``channels = "rgba"``; + mask and
-   ``depth_data.inflation_prior`` for ``"rgbap"``).
+   ``(x - mean) / std`` per channel, RGB (+ mask for ``channels = "rgba"``).
 2. Run the model; the grid output (x, y, z) is upsampled ``upsample`` times (trilinear) and meshed
    by marching cubes at ``threshold`` (``methods._output.occupancy_mesh``, padded so the surface is closed).
    ``points`` outputs are splatted into a 64³ grid over their bbox, closed, filled, then meshed.
@@ -188,12 +187,7 @@ class OnnxMethod:
         camera at elevation 20 deg, fov 49.1 deg)."""
         s = self.spec
         crgb, cmask = crop_to_input(rgb, mask, s.size, s.fg_ratio, s.background)
-        prior = None
-        if s.channels == "rgbap":
-            from .depth_data import inflation_prior
-
-            prior = inflation_prior(cmask, self._view(mask, camera))
-        x = to_tensor(crgb, cmask, s.channels, s.mean, s.std, prior)
+        x = to_tensor(crgb, cmask, s.channels, s.mean, s.std)
         if s.kind == "query_logits":
             return self._query_grid(x, mask, camera), None
         if s.kind == "depth_interval":

@@ -10,8 +10,7 @@ A spec file (paths relative to the spec's folder)::
     [input]
     name = "image"                  # default: the model's first input
     size = 64                       # square input, pixels
-    channels = "rgb"                # "rgb", "rgba" (4th channel = mask) or "rgbap" (depth_interval: 5th =
-                                    # depth_data.inflation_prior, model units)
+    channels = "rgb"                # "rgb" or "rgba" (4th channel = mask)
     mean = [0.5, 0.5, 0.5]          # per channel, applied to values in [0, 1]: (x - mean) / std
     std = [0.5, 0.5, 0.5]
     background = [1.0, 1.0, 1.0]    # colour outside the mask
@@ -51,7 +50,7 @@ from svrbench.bench.core.schema import ABSENT, REQUIRED, Field, Table, validate
 
 KINDS = ("occupancy", "occupancy_logits", "sdf", "points", "query_logits", "depth_interval")
 FRAMES = ("view-aligned", "object")
-CHANNELS = ("rgb", "rgba", "rgbap")
+CHANNELS = ("rgb", "rgba")
 
 
 @dataclass(frozen=True)
@@ -97,11 +96,6 @@ def _per_channel(values: dict, add) -> None:
             add(f"input.{key}", f"expected a list of {n} numbers (one per channel), got {list(got)}")
 
 
-def _prior_channel(values: dict, add) -> None:
-    if values["input"]["channels"] == "rgbap" and values["output"]["kind"] != "depth_interval":
-        add("input.channels", "rgbap (the inflation prior) is for output.kind depth_interval only")
-
-
 def _query_inputs(values: dict, add) -> None:
     if values["output"]["kind"] == "query_logits":
         for key in ("view", "points"):
@@ -120,8 +114,7 @@ ONNX_SPEC = Table({
     "input": Field(Table({
         "name": Field(doc="default: the model's first input", **_STR),
         "size": Field(int, REQUIRED, "square input (px)", range=(8, 1024)),
-        "channels": Field(str, "rgb", "rgba: the 4th channel is the mask; rgbap: the 5th the inflation prior "
-                          "(depth_interval)", choices=CHANNELS),
+        "channels": Field(str, "rgb", "rgba: the 4th channel is the mask", choices=CHANNELS),
         "mean": Field(tuple, ABSENT, "per channel, on values in [0, 1]: (x - mean) / std (default 0)", items=float),
         "std": Field(tuple, ABSENT, "per channel (default 1)", items=float, range=(0, None), open="low"),
         "background": Field(tuple, (1.0, 1.0, 1.0), "colour outside the mask", items=float, length=3),
@@ -144,7 +137,7 @@ ONNX_SPEC = Table({
         "radius_over_side": Field(float, ABSENT, "camera radius / the object's longest side in training (absent: "
                                   "the scale comes from the mask's fill)", range=(1e-3, 1e3)),
     }, "The model's output."), REQUIRED),
-}, "An ONNX image-to-3D model (`methods/learned/weights/*.toml`).", checks=(_per_channel, _query_inputs, _prior_channel))
+}, "An ONNX image-to-3D model (`methods/learned/weights/*.toml`).", checks=(_per_channel, _query_inputs))
 
 
 def parse_spec(d: Mapping, base_dir: str | Path = ".", where: str = "onnx spec") -> OnnxSpec:

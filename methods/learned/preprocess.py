@@ -56,16 +56,12 @@ def crop_to_input(rgb: np.ndarray, mask: np.ndarray, size: int, fg_ratio: float 
     return col, m
 
 
-def to_tensor(rgb: np.ndarray, mask: np.ndarray, channels: str, mean, std, prior: np.ndarray | None = None) -> np.ndarray:
-    """(1,C,S,S) float32 network input: RGB (and the mask as a 4th channel for ``"rgba"``; then ``prior``
-    (S,S) as a 5th for ``"rgbap"``), each channel ``(x - mean) / std`` (``mean``/``std`` per channel, length C)."""
+def to_tensor(rgb: np.ndarray, mask: np.ndarray, channels: str, mean, std) -> np.ndarray:
+    """(1,C,S,S) float32 network input: RGB (and the mask as a 4th channel for ``"rgba"``), each
+    channel ``(x - mean) / std`` (``mean``/``std`` per channel, length C)."""
     planes = [rgb[..., 0], rgb[..., 1], rgb[..., 2]]
-    if channels in ("rgba", "rgbap"):
+    if channels == "rgba":
         planes.append(mask.astype(np.float32))
-    if channels == "rgbap":
-        if prior is None:
-            raise ValueError("channels 'rgbap' need the prior plane")
-        planes.append(np.asarray(prior, np.float32))
     x = np.stack(planes, 0).astype(np.float32)
     m = np.asarray(mean, np.float32).reshape(-1, 1, 1)
     s = np.asarray(std, np.float32).reshape(-1, 1, 1)

@@ -222,16 +222,15 @@ def write_artifacts(onnx_path: Path, record: dict, spec, log=print) -> dict:
     return record
 
 
-def spec_head(cfg, writer: str, record: dict, input_size: int, fg_ratio: float, prior: bool = False) -> list[str]:
-    """The opening lines of an exported model's adapter spec (every trainer): the model's files and sha256, and
-    the ``[input]`` image (RGBA, the training normalisation, white background, the crop's fill; ``prior``: a
-    fifth channel, ``depth_data.inflation_prior``, not normalised)."""
-    mean, std = [NORM_MEAN] * 4 + [0.0] * prior, [NORM_STD] * 4 + [1.0] * prior
+def spec_head(cfg, writer: str, record: dict, input_size: int, fg_ratio: float) -> list[str]:
+    """The opening lines of an exported model's adapter spec (both trainers): the model's files and sha256, and
+    the ``[input]`` image (RGBA, the training normalisation, white background, the crop's fill)."""
     return [f"# ONNX method spec of {cfg.id} (written by {writer})",
             f'id = "{cfg.id}"', f'model = "{cfg.id}.onnx"', f'record = "{cfg.id}.json"',
             f'sha256 = "{record["onnx"]["sha256"]}"', "",
-            "[input]", 'name = "image"', f"size = {input_size}", f'channels = "{"rgbap" if prior else "rgba"}"',
-            f"mean = [{', '.join(map(str, mean))}]", f"std = [{', '.join(map(str, std))}]",
+            "[input]", 'name = "image"', f"size = {input_size}", 'channels = "rgba"',
+            f"mean = [{NORM_MEAN}, {NORM_MEAN}, {NORM_MEAN}, {NORM_MEAN}]",
+            f"std = [{NORM_STD}, {NORM_STD}, {NORM_STD}, {NORM_STD}]",
             "background = [1.0, 1.0, 1.0]", f"fg_ratio = {fg_ratio}"]
 
 

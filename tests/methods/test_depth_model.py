@@ -147,8 +147,7 @@ def test_tiny_network_learns_keeps_far_behind_near_and_torch_matches_onnx(tmp_pa
     assert got.shape == (2, 2, 16, 16) and np.abs(ref - got).max() <= 1e-4
 
 
-@pytest.mark.parametrize("prior", [False, True])
-def test_training_end_to_end_writes_a_loadable_spec(tmp_path, prior):
+def test_training_end_to_end_writes_a_loadable_spec(tmp_path):
     pytest.importorskip("torch", reason="torch is not installed (pip install '.[torch]')")
     pytest.importorskip("onnx", reason="onnx is not installed")
     from svrbench.methods.learned import data as D
@@ -156,45 +155,16 @@ def test_training_end_to_end_writes_a_loadable_spec(tmp_path, prior):
     from svrbench.methods.learned.onnx_method import OnnxMethod
 
     cfg = DepthTrainConfig(id="tiny-depth", data=DD.DepthDataConfig(base=D.DataConfig(n_shapes=6, input_size=16)),
-                           held_out=2, epochs=2, batch=2, width=4, grid=12, prior=prior)
+                           held_out=2, epochs=2, batch=2, width=4, grid=12)
     rec = train(cfg, tmp_path / "w", cache_dir=tmp_path / "cache", log=lambda s: None)
     assert rec["onnx_vs_torch_max_abs_diff"] <= 1e-4 and len(rec["loss_curve"]) == 2
     assert rec["held_out"]["n"] == 2 and rec["held_out"]["near_mae"] > 0
     m = OnnxMethod(tmp_path / "w" / "tiny-depth.toml")
     assert m.spec.kind == "depth_interval" and m.spec.grid == 12 and m.spec.radius_over_side == P.CAM_DIST
-    assert m.spec.channels == ("rgbap" if prior else "rgba")
     v, f = _sphere()
     cam, mask = _view_of(v, f, 15.0, 0.0, 32)
     out, el = m.predict(np.ones((32, 32, 3), np.float32), mask, cam)
     assert out.shape == (12, 12, 12) and el is None and set(np.unique(out)) <= {0.0, 1.0}
-
-
-def test_the_inflation_prior_is_hull1vs_round_profile_in_model_units():
-    """A disc of radius R px centred in a 32 px crop: the profile peaks at the disc's inscribed distance,
-    R - 1/2 px (hull1v measures to pixel centres), times the model units of a crop pixel at the origin,
-    2 D / (k S); zero off the disc."""
-    s, rad, k = 32, 10.0, 2.5
-    yy, xx = np.mgrid[:s, :s] + 0.5
-    m = (xx - s / 2) ** 2 + (yy - s / 2) ** 2 <= rad ** 2
-    h = DD.inflation_prior(m, np.array([20.0, k, 0.0, 0.0]))
-    unit = 2 * P.CAM_DIST / (k * s)
-    assert abs(h.max() / unit - (rad - 0.5)) < 0.6 and np.all(h[~m] == 0) and np.all(h[m] > 0)
-    assert h.dtype == np.float32 and not DD.inflation_prior(np.zeros((4, 4), bool), np.ones(4)).any()
-
-
-def test_the_prior_network_falls_back_to_the_inflated_silhouette():
-    """With its head at zero the prior model returns near = -h0, far = +h0: hull1v's profile about the origin."""
-    torch = pytest.importorskip("torch", reason="torch is not installed (pip install '.[torch]')")
-    from svrbench.methods.learned.depth_model import TwoDepthNet
-
-    model = TwoDepthNet(16, width=4, latent=8, prior=True).eval()
-    with torch.no_grad():
-        model.head.weight.zero_()
-        model.head.bias.zero_()
-        x = torch.randn(2, 5, 16, 16)
-        x[:, 4] = torch.rand(2, 16, 16)
-        out = model(x)
-    assert torch.allclose(out[:, 0], -x[:, 4]) and torch.allclose(out[:, 1], x[:, 4])
 
 
 def test_a_perfect_depth_prediction_is_placed_on_the_shape(tmp_path):
@@ -230,17 +200,6 @@ def test_a_perfect_depth_prediction_is_placed_on_the_shape(tmp_path):
     d = np.abs(np.linalg.norm(mesh.vertices - v.mean(0), axis=1) - r)
     step_world = 1.4 / 96 * cam.radius / P.CAM_DIST
     assert d.max() < 1.5 * step_world, (d.max(), step_world)
-
-
-def test_the_prior_channel_is_only_for_depth_models(tmp_path):
-    from svrbench.bench.core.errors import InputError
-    from svrbench.methods.learned.onnx_spec import parse_spec
-
-    with pytest.raises(InputError, match="input.channels"):
-        parse_spec({"model": "m.onnx", "input": {"size": 64, "channels": "rgbap"}, "output": {"kind": "occupancy"}},
-                   tmp_path)
-    assert parse_spec({"model": "m.onnx", "input": {"size": 64, "channels": "rgbap"},
-                       "output": {"kind": "depth_interval"}}, tmp_path).mean == (0.0,) * 5
 
 
 def test_depth_spec_checks_the_output_shape(tmp_path):
