@@ -199,6 +199,10 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
 
     if isinstance(prior, ViewsPrior):  # the GT-views stand-in's own weight on top; Zero123's SDS keeps prior
         w = replace(w, prior=w.prior * w.views_prior)
+    # Without a prior only the reference view moves the geometry, and the full step lets its terms, which a
+    # deformation can satisfy, overwrite the unobserved shape (``optim.geo_lr_no_prior``, svrbench, not official;
+    # absent: ``geo_lr``): docs/experiments/metta.md, session 17.
+    geo_lr = float(o.get("geo_lr_no_prior", o["geo_lr"])) if prior is None else float(o["geo_lr"])
     n_iter, size = int(o["iterations"]), int(o["render_res"])
     wd = o["weight_decay"]
     # The geometry head (the MLP shared by every grid vertex) may take a smaller step than the hash table
@@ -207,9 +211,9 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
     head_f = float(o.get("geo_head_lr_factor", 1.0))
     opt_geo = torch.optim.AdamW([{"params": list(scene.geometry.encoding.parameters()), "scale": 1.0},
                                  {"params": list(scene.geometry.head.parameters()), "scale": head_f}],
-                                lr=o["geo_lr"], weight_decay=wd)
+                                lr=geo_lr, weight_decay=wd)
     for g in opt_geo.param_groups:
-        g["lr"] = o["geo_lr"] * g["scale"]
+        g["lr"] = geo_lr * g["scale"]
     opt_tex = torch.optim.AdamW(scene.texture.parameters(), lr=o["tex_lr"], weight_decay=wd)
     vc = scene.vcam
     cam_groups = [{"params": [vc.elevation, vc.azimuth], "lr": c["lr_deg"]}]
@@ -253,7 +257,7 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
         while it < n_iter:
             if it == drop_at:
                 for g in opt_geo.param_groups:
-                    g["lr"] = o["geo_lr"] * g["scale"] * geo_scale * o["geo_lr_drop"]
+                    g["lr"] = geo_lr * g["scale"] * geo_scale * o["geo_lr_drop"]
             current = scene.surface()
             sdf, verts, faces = current
             if faces.shape[0] == 0:
@@ -268,7 +272,7 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
                 _restore(start, modules, generator)
                 geo_scale *= lr_factor
                 for g in opt_geo.param_groups:
-                    g["lr"] = o["geo_lr"] * g["scale"] * geo_scale
+                    g["lr"] = geo_lr * g["scale"] * geo_scale
                 res.restarts.append({"iteration": it, "faces": int(faces.shape[0]),
                                      "geo_lr": float(opt_geo.param_groups[0]["lr"])})
                 res.trace, it, bad = [], 0, 0

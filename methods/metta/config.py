@@ -28,7 +28,7 @@ SCHEMA: dict[str, dict[str, type]] = {
     "fit": {"steps": int, "lr": float, "batch": int, "surface_points": int},
     "camera": {"pre_iters": int, "pre_lr": float, "pre_window": int, "pre_res": int, "pre_lr_deg": float,
                "pre_angles": str, "lr_deg": float, "learn_radius": bool, "radius_lr": float},
-    "optim": {"iterations": int, "geo_lr": float, "geo_head_lr_factor": float, "tex_lr": float, "geo_schedule": float, "geo_lr_drop": float,
+    "optim": {"iterations": int, "geo_lr": float, "geo_lr_no_prior": float, "geo_head_lr_factor": float, "tex_lr": float, "geo_schedule": float, "geo_lr_drop": float,
               "grad_clip": float, "render_res": int, "novel_views": int, "trace_every": int, "time_budget_s": float,
               "max_bad_steps": int, "max_face_growth": float, "foam_retries": int, "foam_lr_factor": float,
               "weight_decay": float},

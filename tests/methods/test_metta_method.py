@@ -432,7 +432,7 @@ def test_geometry_head_takes_its_own_step(factor):
     from svrbench.methods.metta.vcam import VirtualCamera
 
     lr = 0.05
-    cfg = apply_overrides(load_hparams("cpu"), {**TINY, "optim.iterations": 1, "optim.geo_lr": lr,
+    cfg = apply_overrides(load_hparams("cpu"), {**TINY, "optim.iterations": 1, "optim.geo_lr_no_prior": lr,
                                                "optim.geo_head_lr_factor": factor, "optim.weight_decay": 0.0,
                                                "optim.geo_schedule": 1.0})
     scene = build_scene(cfg, VirtualCamera(20.0, 30.0, 3.0, 45.0))
@@ -447,3 +447,41 @@ def test_geometry_head_takes_its_own_step(factor):
     table_step = float((scene.geometry.encoding.embeddings.detach() - table0).abs().max())
     assert table_step == pytest.approx(lr, rel=1e-3)
     assert head_step == pytest.approx(lr * factor, rel=1e-3)
+
+
+class _SilentPrior:
+    """A prior that looks at nothing (zero loss): only whether there is one."""
+
+    def views(self, vc, n, generator=None):
+        return None
+
+    def loss(self, render_fn, ref, cams, step):
+        return torch.zeros(())
+
+
+@pytest.mark.parametrize("no_prior_lr, prior", [(None, None), (0.02, None), (0.02, _SilentPrior())])
+def test_without_a_prior_the_geometry_takes_the_no_prior_step(no_prior_lr, prior):
+    """``optim.geo_lr_no_prior`` is the geometry's step when no prior looks at the shape (absent: ``geo_lr``);
+    with a prior it is ``geo_lr``. Adam's first step moves a hash-table entry by exactly the learning rate, so
+    the step taken says which."""
+    import trimesh
+
+    from svrbench.methods.metta.adapt import adapt, build_scene
+    from svrbench.methods.metta.config import apply_overrides, load_hparams
+    from svrbench.methods.metta.fit import fit_sdf
+    from svrbench.methods.metta.vcam import VirtualCamera
+
+    ov = {**TINY, "optim.iterations": 1, "optim.geo_lr": 0.05, "optim.weight_decay": 0.0, "optim.geo_schedule": 1.0,
+          "optim.geo_head_lr_factor": 1.0}
+    cfg = load_hparams("cpu")
+    cfg["optim"].pop("geo_lr_no_prior", None)
+    cfg = apply_overrides(cfg, ov if no_prior_lr is None else {**ov, "optim.geo_lr_no_prior": no_prior_lr})
+    scene = build_scene(cfg, VirtualCamera(20.0, 30.0, 3.0, 45.0))
+    m = trimesh.creation.icosphere(2, radius=0.6)
+    fit_sdf(scene.geometry, scene.grid.vertices, np.asarray(m.vertices), np.asarray(m.faces), 30, 1e-2, 4096, 500, 0)
+    table0 = scene.geometry.encoding.embeddings.detach().clone()
+    ref = torch.zeros(32, 32)
+    ref[8:24, 8:24] = 1.0
+    adapt(scene, torch.ones(32, 32, 3) * 0.5, ref, "srgb", prior, cfg)
+    step = float((scene.geometry.encoding.embeddings.detach() - table0).abs().max())
+    assert step == pytest.approx(0.05 if no_prior_lr is None or prior is not None else no_prior_lr, rel=1e-3)
