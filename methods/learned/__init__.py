@@ -7,9 +7,12 @@
 - ``pifu_data`` / ``pifu_model`` / ``pifu_train`` (torch, training only): a pixel-aligned implicit model
   (image features sampled at projected 3D query points, PIFu-style) on the same procedural views
   (``make train-pifu``);
+- ``depth_data`` / ``depth_model`` / ``depth_train`` (torch, training only): a two-depth silhouette model (a U-Net
+  predicting each crop pixel's near and far surface depth; ``depth_carve`` cuts the silhouette cone to them)
+  on the same views (``make train-depth``);
 - ``preprocess``, ``onnx_spec``, ``onnx_method`` (onnxruntime only): the ``onnx`` method (any model
-  declared by a TOML spec), ``occnet-procedural-ours`` and ``pifu-procedural-ours`` (the shipped
-  instances, ``weights/``).
+  declared by a TOML spec), ``occnet-procedural-ours``, ``pifu-procedural-ours`` and
+  ``depthhull-procedural-ours`` (the shipped instances, ``weights/``).
 
 Nothing here imports torch at run time.
 """
