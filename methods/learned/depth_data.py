@@ -25,8 +25,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from . import data as D
-from .pifu_data import CAM_DIST, to_model_frame, view_vector
-from .preprocess import crop_to_input
+from .pifu_data import CAM_DIST, base_view, to_model_frame, view_vector
 from svrbench.bench.core.jsonio import atomic_path
 from svrbench.bench.core.paths import cache_root
 from svrbench.bench.core.threads import import_open3d
@@ -82,19 +81,11 @@ def near_far(vm: np.ndarray, f: np.ndarray, view: np.ndarray, size: int, dist: f
 def make_sample(cfg: DepthDataConfig, index: int) -> dict:
     """One sample: the ``pifu_data.make_sample`` view of shape ``index`` and its crop's near / far depths."""
     b = cfg.base
-    v, f, desc, rng = D.build_shape(b.seed, index, b.category_fraction)
-    colors = D._albedo(rng, v)
-    el = float(rng.uniform(*b.elevation_deg))
-    az = float(rng.uniform(0.0, 360.0))
-    cam = D.fit_camera(v, el, az, b.fov_deg, b.image_size, b.image_size)
-    rgba = D.render_input(v, f, colors, cam, rng)
-    mask = rgba[..., 3] > 127
-    rgb, m = crop_to_input(rgba[..., :3] / 255.0, mask, b.input_size, b.fg_ratio)
-    x = np.concatenate([rgb, m[..., None].astype(np.float32)], -1)
+    v, f, desc, cam, mask, x = base_view(b, index)
     view = view_vector(cam, mask, b.fg_ratio)
     depth, hit = near_far(to_model_frame(v, cam), f, view, b.input_size)
     return {"x": np.round(x * 255).astype(np.uint8), "view": view, "depth": depth.astype(np.float16), "hit": hit,
-            "elevation": el, "desc": desc}
+            "elevation": float(cam.elevation), "desc": desc}
 
 
 def ensure_data(cfg: DepthDataConfig, cache_dir=None, progress=None) -> tuple[dict, dict]:

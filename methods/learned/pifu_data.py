@@ -100,9 +100,9 @@ def query_points(vm: np.ndarray, f: np.ndarray, cfg: PifuDataConfig, rng) -> tup
     return pts, inside
 
 
-def make_sample(cfg: PifuDataConfig, index: int) -> dict:
-    """One sample: the ``data.make_sample`` view of shape ``index`` and its labelled query points."""
-    b = cfg.base
+def base_view(b: D.DataConfig, index: int) -> tuple:
+    """(vertices, faces, descriptor, camera, image mask (H,W), network input (S,S,4) float in [0,1]) of shape
+    ``index`` drawn exactly as ``data.make_sample`` draws it (shape, albedo, camera, light)."""
     v, f, desc, rng = D.build_shape(b.seed, index, b.category_fraction)
     colors = D._albedo(rng, v)
     el = float(rng.uniform(*b.elevation_deg))
@@ -111,7 +111,14 @@ def make_sample(cfg: PifuDataConfig, index: int) -> dict:
     rgba = D.render_input(v, f, colors, cam, rng)
     mask = rgba[..., 3] > 127
     rgb, m = crop_to_input(rgba[..., :3] / 255.0, mask, b.input_size, b.fg_ratio)
-    x = np.concatenate([rgb, m[..., None].astype(np.float32)], -1)
+    return v, f, desc, cam, mask, np.concatenate([rgb, m[..., None].astype(np.float32)], -1)
+
+
+def make_sample(cfg: PifuDataConfig, index: int) -> dict:
+    """One sample: the ``data.make_sample`` view of shape ``index`` and its labelled query points."""
+    b = cfg.base
+    v, f, desc, cam, mask, x = base_view(b, index)
+    el = float(cam.elevation)
     prng = np.random.default_rng(np.random.SeedSequence([int(b.seed), D.TRAIN_TAG, int(index), 1]))
     pts, inside = query_points(to_model_frame(v, cam), f, cfg, prng)
     return {"x": np.round(x * 255).astype(np.uint8), "view": view_vector(cam, mask, b.fg_ratio),
