@@ -264,21 +264,29 @@ def generate(cfg: DataConfig, progress=None) -> tuple[dict, list[dict]]:
     return arrays, descs
 
 
-def ensure_data(cfg: DataConfig, cache_dir=None, progress=None) -> tuple[dict, dict]:
-    """(arrays, meta) of the cached set, generating it first when absent. ``meta`` holds the config,
-    the data hash and the shape descriptors."""
-    out = data_dir(cfg, cache_dir)
+def cached_set(out: Path, build) -> tuple[dict, dict]:
+    """(arrays, meta) of the set cached in ``out`` (``data.npz``, then ``meta.json``, written last: it marks the
+    set complete); ``build() -> (arrays, meta)`` makes it first when absent. Every training set uses this."""
     if (out / "meta.json").exists():
         with np.load(out / "data.npz") as z:
             arrays = {k: z[k] for k in z.files}
         return arrays, json.loads((out / "meta.json").read_text())
-    arrays, descs = generate(cfg, progress)
-    meta = {"config": cfg.to_dict(), "config_hash": cfg.hash(), "version": DATA_VERSION,
-            "data_hash": data_hash(arrays), "shapes": descs}
+    arrays, meta = build()
     with atomic_path(out / "data.npz") as tmp:
         np.savez(tmp, **arrays)
-    (out / "meta.json").write_text(json.dumps(meta) + "\n")  # written last: marks complete
+    (out / "meta.json").write_text(json.dumps(meta) + "\n")
     return arrays, meta
+
+
+def ensure_data(cfg: DataConfig, cache_dir=None, progress=None) -> tuple[dict, dict]:
+    """(arrays, meta) of the cached set, generating it first when absent. ``meta`` holds the config,
+    the data hash and the shape descriptors."""
+    def build():
+        arrays, descs = generate(cfg, progress)
+        return arrays, {"config": cfg.to_dict(), "config_hash": cfg.hash(), "version": DATA_VERSION,
+                        "data_hash": data_hash(arrays), "shapes": descs}
+
+    return cached_set(data_dir(cfg, cache_dir), build)
 
 
 def occ_fraction(occ: np.ndarray, n: int) -> np.ndarray:

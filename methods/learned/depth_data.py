@@ -25,8 +25,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from . import data as D
-from .pifu_data import CAM_DIST, base_view, to_model_frame, view_vector
-from svrbench.bench.core.jsonio import atomic_path
+from .pifu_data import CAM_DIST, base_view, row_set, to_model_frame, view_vector
 from svrbench.bench.core.paths import cache_root
 from svrbench.bench.core.threads import import_open3d
 
@@ -90,27 +89,5 @@ def make_sample(cfg: DepthDataConfig, index: int) -> dict:
 
 def ensure_data(cfg: DepthDataConfig, cache_dir=None, progress=None) -> tuple[dict, dict]:
     """(arrays, meta) of the cached set (module docstring), generated first when absent."""
-    out = cache_root(cache_dir) / "learned" / f"depth-{cfg.hash()}"
-    if (out / "meta.json").exists():
-        with np.load(out / "data.npz") as z:
-            arrays = {k: z[k] for k in z.files}
-        return arrays, json.loads((out / "meta.json").read_text())
-    rows = []
-    for i in range(cfg.base.n_shapes):
-        rows.append(make_sample(cfg, i))
-        if progress is not None:
-            progress(i + 1, cfg.base.n_shapes)
-    keys = ("x", "view", "depth", "hit")
-    arrays = {k: np.stack([r[k] for r in rows]) for k in keys}
-    arrays["elevation"] = np.array([r["elevation"] for r in rows], np.float32)
-    h = hashlib.sha256()
-    for k in keys:
-        h.update(k.encode())
-        h.update(np.ascontiguousarray(arrays[k]).tobytes())
-    meta = {"config": cfg.to_dict(), "config_hash": cfg.hash(), "version": DEPTH_VERSION,
-            "data_hash": h.hexdigest(), "shapes": [r["desc"] for r in rows]}
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / "data.npz") as tmp:
-        np.savez(tmp, **arrays)
-    (out / "meta.json").write_text(json.dumps(meta) + "\n")
-    return arrays, meta
+    return D.cached_set(cache_root(cache_dir) / "learned" / f"depth-{cfg.hash()}",
+                        lambda: row_set(cfg, make_sample, ("x", "view", "depth", "hit"), DEPTH_VERSION, progress))

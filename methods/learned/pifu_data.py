@@ -28,7 +28,6 @@ from . import data as D
 from .preprocess import crop_box, crop_to_input
 from svrbench.bench.core.camera import fit_camera
 from svrbench.bench.core.frames import view_aligned_turn
-from svrbench.bench.core.jsonio import atomic_path
 from svrbench.bench.core.paths import cache_root
 from svrbench.bench.core.threads import import_open3d
 
@@ -125,30 +124,29 @@ def make_sample(cfg: PifuDataConfig, index: int) -> dict:
             "points": pts.astype(np.float16), "inside": inside, "elevation": el, "desc": desc}
 
 
-def ensure_data(cfg: PifuDataConfig, cache_dir=None, progress=None) -> tuple[dict, dict]:
-    """(arrays, meta) of the cached set (module docstring), generated first when absent."""
-    out = cache_root(cache_dir) / "learned" / f"pifu-{cfg.hash()}"
-    if (out / "meta.json").exists():
-        with np.load(out / "data.npz") as z:
-            arrays = {k: z[k] for k in z.files}
-        return arrays, json.loads((out / "meta.json").read_text())
+def row_set(cfg, make_sample, keys: tuple[str, ...], version: str, progress=None) -> tuple[dict, dict]:
+    """(arrays, meta) of ``make_sample(cfg, i)`` for every shape of ``cfg.base``: ``keys`` stacked (their bytes hashed
+    into ``meta["data_hash"]``) and the elevations (N,) f32; ``meta`` also holds the config, its hash, ``version``
+    and the shape descriptors."""
     rows = []
     for i in range(cfg.base.n_shapes):
         rows.append(make_sample(cfg, i))
         if progress is not None:
             progress(i + 1, cfg.base.n_shapes)
-    arrays = {k: np.stack([r[k] for r in rows]) for k in ("x", "view", "points", "inside")}
+    arrays = {k: np.stack([r[k] for r in rows]) for k in keys}
     arrays["elevation"] = np.array([r["elevation"] for r in rows], np.float32)
     h = hashlib.sha256()
-    for k in ("x", "view", "points", "inside"):
+    for k in keys:
         h.update(k.encode())
         h.update(np.ascontiguousarray(arrays[k]).tobytes())
-    meta = {"config": cfg.to_dict(), "config_hash": cfg.hash(), "version": PIFU_VERSION,
-            "data_hash": h.hexdigest(), "shapes": [r["desc"] for r in rows]}
-    with atomic_path(out / "data.npz") as tmp:
-        np.savez(tmp, **arrays)
-    (out / "meta.json").write_text(json.dumps(meta) + "\n")
-    return arrays, meta
+    return arrays, {"config": cfg.to_dict(), "config_hash": cfg.hash(), "version": version,
+                    "data_hash": h.hexdigest(), "shapes": [r["desc"] for r in rows]}
+
+
+def ensure_data(cfg: PifuDataConfig, cache_dir=None, progress=None) -> tuple[dict, dict]:
+    """(arrays, meta) of the cached set (module docstring), generated first when absent."""
+    return D.cached_set(cache_root(cache_dir) / "learned" / f"pifu-{cfg.hash()}",
+                        lambda: row_set(cfg, make_sample, ("x", "view", "points", "inside"), PIFU_VERSION, progress))
 
 
 def camera_projection(points: np.ndarray, view: np.ndarray, dist: float = CAM_DIST) -> tuple[np.ndarray, np.ndarray]:
