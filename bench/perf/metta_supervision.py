@@ -203,11 +203,13 @@ def cmd_trace(a) -> dict:
     from svrbench.methods.metta.vcam import VirtualCamera
 
     item, view, ctx = _setup(a)
-    work = Path(a.work) / "trace" / item.id / ("_".join(a.set) or "preset")
+    work = Path(a.work) / "trace" / item.id / ("_".join(a.set + a.prior_option) or "preset")
     prots = _protocols()
     ov = {"optim.time_budget_s": 0.0, "optim.trace_every": a.score_every}
     ov.update({k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in a.set)})
-    m = MettaMethod(id=a.variant, preset="cpu", init=a.init, overrides=ov, export_obj=False, threads=1)
+    po = {k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in a.prior_option)}
+    m = MettaMethod(id=a.variant, preset="cpu", init=a.init, overrides=ov, prior_options=po, export_obj=False,
+                    threads=1)
     h_path, hv, hf, _ = _hull_oracle(view, ctx, work)
     gt = load_mesh(item.gt_path, item.gt_frame)
     rows: list[dict] = []
@@ -334,7 +336,7 @@ def cmd_trace(a) -> dict:
     ph, pg = samples(hv, hf), samples(gt.vertices, gt.faces)
     refs["distance_spacings"] = {"init_to_hull": dist(p0, ph), "final_to_hull": dist(pf, ph),
                                  "init_to_gt": dist(p0, pg), "final_to_gt": dist(pf, pg), "hull_to_gt": dist(ph, pg)}
-    out = {"item": item.id, "dataset": a.dataset, "variant": a.variant, "init": a.init, "overrides": ov,
+    out = {"item": item.id, "dataset": a.dataset, "variant": a.variant, "init": a.init, "overrides": ov, "prior_options": po,
            "wall_s": round(wall, 1), "iterations": rec.meta["iterations"], "foam_restarts": rec.meta["foam_restarts"],
            "peak_rss_mb": rec.meta["peak_rss_mb"], "radius_pre": rec.meta["radius_pre"],
            "gt_camera": [float(view.camera.elevation), float(view.camera.azimuth)],
@@ -359,6 +361,8 @@ def main(argv=None) -> int:
     ap.add_argument("--every", type=int, default=10, help="trace: all-views losses every N iterations")
     ap.add_argument("--score-every", type=int, default=20, help="trace: anytime meshes every N iterations")
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    ap.add_argument("--prior-option", action="append", default=[], metavar="KEY=VALUE",
+                    help="trace: a prior option (e.g. w_rgb=0)")
     ap.add_argument("--work", default="/tmp/metta-supervision")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)

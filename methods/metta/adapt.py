@@ -9,16 +9,17 @@ camera (official groups and learning rates; gradient norm clipped per group).
 
 Guards (the item fails with :class:`MethodFailed` and a reason instead of crashing or writing NaN):
 a loss term that is not finite skips that step; ``max_bad_steps`` consecutive ones fail the item
-(naming the term); non-finite parameters after a step fail it; an extracted surface with no
-faces, or one not seen by the reference camera, fails it ("surface lost"); one with more than
+(naming the term); non-finite parameters after a step fail it; a surface not seen by the reference
+camera fails it ("surface lost"). An extracted surface with no faces after a step (the SDF's sign
+the same everywhere: once, at the first step, on a coarse views grid, session 18), or one with more than
 ``max_face_growth`` times the first iteration's faces and more than :data:`FOAM_FRACTION` of the grid's
-tets is foam (the SDF's sign changes in most tets; seen with the degraded-views prior on 3 of 29
-synthetic objects, 100-196k faces on the 32 grid). Foam restarts the adaptation up to
+tets (foam: the SDF's sign changes in most tets; seen with the degraded-views prior on 3 of 29
+synthetic objects, 100-196k faces on the 32 grid) restarts the adaptation up to
 ``foam_retries`` times (svrbench, not official): the nets, the camera, the optimisers and the
 prior's random state go back to where iteration 0 found them and the geometry step is multiplied by
 ``foam_lr_factor``. (Going back only 10-20 iterations was tried: the surface kept growing floaters
-at the smaller step.) A run that never turns to foam is unchanged. Past the retries the item fails
-("surface exploded").
+at the smaller step.) A run that never loses its surface or turns to foam is unchanged. Past the retries
+the item fails ("surface lost" / "surface exploded"); ``restarts`` names each one's reason.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from .config import encoding
 from .dmtet import GridTensors, laplacian_loss, marching_tets, sdf_edge_reg
 from .hashgrid import GeometryNet, TextureNet
 from .losses import LossWeights, assemble, mask_l1, photo_l1
+from .silhouette import lattice_silhouette_loss
 from .tets import tet_grid
 from svrbench.bench.core.errors import MethodFailed
 from svrbench.bench.core.progress import Progress
@@ -197,7 +199,8 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
     w = LossWeights.from_mapping(cfg["losses"])
     from .priors import ViewsPrior
 
-    if isinstance(prior, ViewsPrior):  # the GT-views stand-in's own weight on top; Zero123's SDS keeps prior
+    hull = isinstance(prior, ViewsPrior)  # the GT-views stand-in: its own weight on top, its masks on the lattice
+    if hull:  # Zero123's SDS keeps prior and has no masks
         w = replace(w, prior=w.prior * w.views_prior)
     # Without a prior only the reference view moves the geometry, and the full step lets its terms, which a
     # deformation can satisfy, overwrite the unobserved shape (``optim.geo_lr_no_prior``, svrbench, not official;
@@ -260,20 +263,22 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
                     g["lr"] = geo_lr * g["scale"] * geo_scale * o["geo_lr_drop"]
             current = scene.surface()
             sdf, verts, faces = current
-            if faces.shape[0] == 0:
-                raise MethodFailed(f"metta: surface lost at iteration {it} (the SDF has no zero crossing in the grid)")
+            lost = faces.shape[0] == 0
             faces0 = faces0 or int(faces.shape[0])
-            if growth > 0 and faces.shape[0] > max(growth * faces0, FOAM_FRACTION * scene.grid.tets.shape[0]):
-                what = (f"{faces.shape[0]} faces, {faces.shape[0] / faces0:.1f}x the first iteration's {faces0}: "
+            foam = growth > 0 and faces.shape[0] > max(growth * faces0, FOAM_FRACTION * scene.grid.tets.shape[0])
+            if lost or foam:
+                what = ("the SDF has no zero crossing in the grid" if lost else
+                        f"{faces.shape[0]} faces, {faces.shape[0] / faces0:.1f}x the first iteration's {faces0}: "
                         "the SDF turned to foam")
-                if len(res.restarts) >= retries:
+                if len(res.restarts) >= retries or steps == 0:
                     tried = f"; after {len(res.restarts)} restarts with smaller steps" if res.restarts else ""
-                    raise MethodFailed(f"metta: surface exploded at iteration {it} ({what}{tried})")
+                    raise MethodFailed(f"metta: surface {'lost' if lost else 'exploded'} at iteration {it} "
+                                       f"({what}{tried})")
                 _restore(start, modules, generator)
                 geo_scale *= lr_factor
                 for g in opt_geo.param_groups:
                     g["lr"] = geo_lr * g["scale"] * geo_scale
-                res.restarts.append({"iteration": it, "faces": int(faces.shape[0]),
+                res.restarts.append({"iteration": it, "faces": int(faces.shape[0]), "reason": "lost" if lost else "foam",
                                      "geo_lr": float(opt_geo.param_groups[0]["lr"])})
                 res.trace, it, bad = [], 0, 0
                 continue
@@ -284,6 +289,9 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
                      "sdf": sdf_edge_reg(sdf, scene.grid.edges)}
             if w.laplacian_weight(it, n_iter) > 0:
                 terms["laplacian"] = laplacian_loss(verts, faces, w.laplacian_kind)
+            if hull and w.views_hull > 0:  # the views' masks on the SDF lattice (silhouette.py; svrbench)
+                terms["hull"] = lattice_silhouette_loss(sdf, scene.grid.vertices, *prior.silhouettes(reference),
+                                                        res=scene.grid.grid.resolution, margin=w.views_hull_margin)
             if prior is not None and w.prior > 0:
                 cams = prior.views(vc, int(o["novel_views"]), generator)
                 terms["prior"] = prior.loss(render_fn, reference, cams, it)

@@ -10,7 +10,9 @@ official code; ``../shared/reviews/metta-official-settings.md`` §4).
 - Laplacian (uniform, extracted-mesh vertices): ``laplace_scale·λ_lap`` = 10000·2 for
   ``it > start·N`` (official start 0.4 of the geometry range);
 - prior (SDS or view supervision): λ = 1; the GT-views stand-in (``metta-views-*``) x ``views_prior`` on top
-  (svrbench, not official; 1 = the same weight as SDS; docs/experiments/metta.md, session 14).
+  (svrbench, not official; 1 = the same weight as SDS; docs/experiments/metta.md, session 14);
+- hull: ``views_hull`` x the views' silhouettes on the SDF lattice (``silhouette.py``; svrbench, not official:
+  the views stand-in only, whose masks it reads; 0 = off).
 
 ``N`` = the run's iteration count. :class:`LossWeights` holds the preset values;
 :func:`assemble` returns the total and a dict of float terms (unweighted) for the trace.
@@ -33,6 +35,8 @@ class LossWeights:
     mask: float = 10.0
     prior: float = 1.0
     views_prior: float = 1.0  # x prior when the prior is the views stand-in (not Zero123's SDS)
+    views_hull: float = 0.0  # the views' silhouettes on the SDF lattice (silhouette.py; views stand-in only)
+    views_hull_margin: float = 0.01  # its hinge margin (SDF units of the normalised frame)
     sdf_start: float = 0.6
     sdf_end: float = 0.01
     sdf_ramp: float = 0.25
@@ -81,10 +85,10 @@ def mask_l1(pred_alpha: torch.Tensor, ref_mask: torch.Tensor) -> torch.Tensor:
 
 
 def assemble(terms: Mapping[str, torch.Tensor], w: LossWeights, it: int, n_iter: int):
-    """``terms``: any of photo, mask, prior, sdf, laplacian (unweighted tensors). Returns
+    """``terms``: any of photo, mask, prior, sdf, laplacian, hull (unweighted tensors). Returns
     (total tensor, {name: float unweighted}, {name: float weight})."""
     weights = {"photo": w.photo, "mask": w.mask, "prior": w.prior, "sdf": w.sdf_weight(it, n_iter),
-               "laplacian": w.laplacian_weight(it, n_iter)}
+               "laplacian": w.laplacian_weight(it, n_iter), "hull": w.views_hull}
     total = None
     for k, t in terms.items():
         if weights[k] == 0.0:

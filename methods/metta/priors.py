@@ -234,6 +234,12 @@ class ViewsPrior:
         idx = torch.randperm(len(self.rgb), generator=generator)[:n]
         return NovelViews.at(ref_cam, self.bank.d_elev[idx.numpy()], self.bank.d_azim[idx.numpy()], idx)
 
+    def silhouettes(self, ref: "Reference") -> tuple[list[CameraTensors], Tensor]:
+        """Every bank view's camera (the learnable reference camera moved by its offset) and the reference
+        view's, with their masks (K+1,H,W): what :func:`.silhouette.lattice_silhouette_loss` reads."""
+        cams = NovelViews.at(ref.camera, self.bank.d_elev, self.bank.d_azim).cams + [ref.camera()]
+        return cams, torch.cat([self.mask, ref.mask[None].to(self.mask)])
+
     def loss(self, render_fn, ref, cams, step) -> Tensor:
         if cams.index is None or len(cams.cams) == 0:
             return torch.zeros(())

@@ -82,6 +82,7 @@ def test_end_to_end_noprior_tiny_budget(sphere_item, tmp_path):
     assert np.abs(g.bounds - mesh.bounds).max() < 0.15
     m = rec.meta
     assert m["init"] == "hull1v" and m["prior"] == "none" and m["iterations"] == 6
+    assert "hull" not in m["trace"][0]["losses"]  # the lattice silhouette term reads the views prior's masks
     assert m["fit"]["sign_agreement"] > 0.9 and m["radius_pre"]["iters"] >= 1
     assert m["peak_rss_mb"] > 0 and m["sec_per_iter"] > 0
     assert [t.label for t in rec.trace] == ["iter 0", "iter 2", "iter 4", "iter 5"]
@@ -227,13 +228,16 @@ def test_views_oracle_runs_and_needs_gt(sphere_item, tmp_path):
         from svrbench.bench.render.raster import RasterScene  # noqa: F401  (pyrender/OSMesa)
 
         rec = _run(view, tmp_path, variant="metta-views-degraded", gt=gt, export_obj=False,
-                   overrides={"optim.iterations": 3})
+                   overrides={"optim.iterations": 3, "losses.views_hull": 1000.0})
     except ImportError as e:
         pytest.skip(f"GT rasteriser unavailable: {e}")
     _finite_result(rec)
     assert "prior" in rec.meta["trace"][0]["losses"]
     # the views stand-in's loss is weighted prior x views_prior (the CPU preset: 1 x 100); Zero123's SDS keeps prior
     assert rec.meta["trace"][0]["weights"]["prior"] == pytest.approx(100.0)
+    # ... and, with losses.views_hull > 0 (off in the CPU preset), its masks constrain the SDF lattice (silhouette.py)
+    assert rec.meta["trace"][0]["weights"]["hull"] == pytest.approx(1000.0)
+    assert rec.meta["trace"][0]["losses"]["hull"] > 0.0  # the init (hull1v's inflation) is not the GT's hull
     with pytest.raises(MethodFailed, match="GT mesh"):
         _run(view, tmp_path / "b", variant="metta-views-oracle", export_obj=False)
 
@@ -380,7 +384,7 @@ def test_foam_restarts_the_adaptation_with_a_smaller_step(sphere_item, tmp_path,
         sdf, v, f = orig(self)
         calls["n"] += 1
         if calls["n"] == calls["at"]:
-            f = f.repeat(40, 1)  # 40x the faces: foam
+            f = f.repeat(40, 1) if calls["kind"] == "foam" else f[:0]  # 40x the faces: foam; none: lost
         return sdf, v, f
 
     real_adapt = adapt.adapt
@@ -393,15 +397,15 @@ def test_foam_restarts_the_adaptation_with_a_smaller_step(sphere_item, tmp_path,
     monkeypatch.setattr(adapt, "adapt", counting_adapt)
     ov = {"optim.iterations": 16, "optim.time_budget_s": 0.0}
 
-    def run(name, foam_at, **more):
-        calls["at"] = foam_at
+    def run(name, foam_at, kind="foam", **more):
+        calls["at"], calls["kind"] = foam_at, kind
         return _run(view, tmp_path / name, "metta-views-oracle", gt=gt, export_obj=False, overrides={**ov, **more})
 
     clean = run("clean", None)
     assert clean.meta["foam_restarts"] == [] and clean.meta["steps"] == 16
     exact = run("exact", 13, **{"optim.foam_lr_factor": 1.0})  # the 13th surface is iteration 12's
     assert exact.meta["foam_restarts"] == [{"iteration": 12, "faces": exact.meta["foam_restarts"][0]["faces"],
-                                            "geo_lr": clean.meta["config"]["optim"]["geo_lr"]}]
+                                            "reason": "foam", "geo_lr": clean.meta["config"]["optim"]["geo_lr"]}]
     assert exact.meta["iterations"] == 16 and exact.meta["steps"] == 16 + 12
     import trimesh
 
@@ -416,6 +420,12 @@ def test_foam_restarts_the_adaptation_with_a_smaller_step(sphere_item, tmp_path,
     _finite_result(smaller)
     with pytest.raises(MethodFailed, match=r"surface exploded at iteration 12 \(\d+ faces, [\d.]+x the first"):
         run("off", 13, **{"optim.foam_retries": 0})
+    # a surface lost after a step (the SDF's sign the same everywhere) restarts the same way
+    lost = run("lost", 13, "lost", **{"optim.foam_lr_factor": 1.0})
+    assert [(r["iteration"], r["faces"], r["reason"]) for r in lost.meta["foam_restarts"]] == [(12, 0, "lost")]
+    assert np.array_equal(trimesh.load(lost.mesh_path, force="mesh").vertices, a.vertices)
+    with pytest.raises(MethodFailed, match=r"surface lost at iteration 12 \(the SDF has no zero crossing"):
+        run("lost-off", 13, "lost", **{"optim.foam_retries": 0})
 
 
 @pytest.mark.parametrize("factor", [1.0, 0.1])
@@ -485,3 +495,4 @@ def test_without_a_prior_the_geometry_takes_the_no_prior_step(no_prior_lr, prior
     adapt(scene, torch.ones(32, 32, 3) * 0.5, ref, "srgb", prior, cfg)
     step = float((scene.geometry.encoding.embeddings.detach() - table0).abs().max())
     assert step == pytest.approx(0.05 if no_prior_lr is None or prior is not None else no_prior_lr, rel=1e-3)
+

@@ -1,0 +1,70 @@
+"""A silhouette loss on the SDF lattice (svrbench, not in the MeTTA paper or code): the views prior's masks
+constrain the signed distances at every tet-grid vertex, not only the extracted surface's contour.
+
+Why: the rasterised mask loss moves the surface only where its contour is (the antialiased edge), so material
+the init lacks far from the contour is never grown and a hole the init fills is never cut (docs/experiments/
+metta.md, "Never below its own supervision": the bank views stayed at 2-16x the visual hull's mask error).
+Here each view's mask is area-resampled to ``res`` x ``res`` pixels (about one lattice spacing a pixel) and
+every lattice point is projected into it (undeformed positions; the deformation is at most a quarter spacing):
+
+- a pixel entirely outside the mask (mean 0): every point projecting there is outside the object, so
+  ``relu(margin - sdf)`` for each of them (the visual hull's carve);
+- a pixel entirely inside (mean 1): some point on its ray is inside, so ``relu(min sdf + margin)`` over the
+  points projecting there (the one nearest to being inside is pushed in: growth toward the silhouette).
+
+Pixels the mask covers in part, and points outside the image, are not constrained. The loss of a view is the
+carve's mean over its carved points plus the growth's mean over its inside pixels; the term is the mean over
+views. SDF negative inside, in the normalised object frame of :mod:`.fit` (units of that frame).
+
+Weight ``losses.views_hull`` (0 = off, as in the CPU preset): measured only together with a coarser geometry
+hash grid, which raised the teapot from 72 to 88 but lost on other objects; not adopted (session 18).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from torch import Tensor
+
+from .render import project
+from .vcam import CameraTensors
+
+EPS = 1e-6  # a coarse pixel's coverage within this of 0 or 1 counts as entirely outside / inside
+
+
+def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTensors], masks: Tensor,
+                            res: int, margin: float) -> Tensor:
+    """``sdf`` (V,) at ``points`` (V,3); ``cams``: K cameras (their gradients are not used); ``masks`` (K,H,W)
+    in [0,1] at those cameras; ``res``: the coarse pixel grid; ``margin``: the hinge's SDF margin (>= 0)."""
+    if len(cams) != masks.shape[0]:
+        raise ValueError(f"lattice_silhouette_loss: {len(cams)} cameras for {masks.shape[0]} masks")
+    coarse = torch.nn.functional.interpolate(masks[:, None].to(sdf.dtype), size=(res, res), mode="area")[:, 0]
+    total = sdf.sum() * 0.0
+    pts = points.to(sdf.dtype)
+    for cam, m in zip(cams, coarse):
+        with torch.no_grad():
+            uv, z = project(pts, _detached(cam), res)
+            ij = torch.floor(uv).long()
+            ok = (z > 0) & (ij >= 0).all(1) & (ij < res).all(1)
+            pix = ij[:, 1] * res + ij[:, 0]
+            cover = m.reshape(-1)
+            c = cover[pix.clamp(0, res * res - 1)]
+            outside, inside = ok & (c <= EPS), ok & (c >= 1.0 - EPS)
+        if bool(outside.any()):
+            total = total + torch.relu(margin - sdf[outside]).mean()
+        if bool(inside.any()):
+            idx = pix[inside]
+            low = torch.full((res * res,), float("inf"), dtype=sdf.dtype, device=sdf.device)
+            low = low.scatter_reduce(0, idx, sdf[inside], reduce="amin", include_self=False)
+            hit = torch.unique(idx)
+            total = total + torch.relu(low[hit] + margin).mean()
+    return total / max(len(cams), 1)
+
+
+def _detached(cam: CameraTensors) -> CameraTensors:
+    return CameraTensors(cam.elevation.detach(), cam.azimuth.detach(), cam.radius.detach(), cam.fov_deg,
+                         cam.w2c.detach(), cam.position.detach(), cam.target.detach())
+
+
+__all__ = ["lattice_silhouette_loss"]

@@ -1,0 +1,79 @@
+"""The silhouette loss on the SDF lattice (``methods/metta/silhouette.py``): its carve and growth halves."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from svrbench.methods.metta.dmtet import GridTensors, marching_tets
+from svrbench.methods.metta.render import project, rasterize
+from svrbench.methods.metta.silhouette import lattice_silhouette_loss
+from svrbench.methods.metta.tets import tet_grid
+from svrbench.methods.metta.vcam import VirtualCamera
+
+RES, SIZE = 24, 72  # the lattice (cubes a side) and the masks' pixels
+
+
+def _setup():
+    grid = GridTensors(tet_grid(RES, 2.1))
+    cams = [VirtualCamera(e, a, 3.0)() for e, a in ((0, 0), (0, 90), (30, 45), (-20, 200), (60, 300))]
+    return grid, cams
+
+
+def _masks(grid, cams, sdf):
+    v, f = marching_tets(grid.vertices, sdf, grid)
+    return torch.stack([(rasterize(v, f, c, SIZE).mask > 0.5).float() for c in cams]).detach()
+
+
+def _sphere(grid, r, centre=(0.0, 0.0, 0.0)):
+    return (grid.vertices - torch.tensor(centre)).norm(dim=1) - r
+
+
+def _fit(sdf0, grid, cams, masks, steps=150):
+    s = sdf0.clone().requires_grad_(True)
+    opt = torch.optim.Adam([s], lr=0.02)
+    for _ in range(steps):
+        opt.zero_grad()
+        lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01).backward()
+        opt.step()
+    return s.detach()
+
+
+def test_the_true_shape_scores_far_below_a_larger_or_smaller_one():
+    grid, cams = _setup()
+    masks = _masks(grid, cams, _sphere(grid, 0.5))
+    loss = {r: float(lattice_silhouette_loss(_sphere(grid, r), grid.vertices, cams, masks, RES, 0.01))
+            for r in (0.35, 0.5, 0.65)}
+    assert loss[0.5] < 0.1 * loss[0.35] and loss[0.5] < 0.1 * loss[0.65], loss
+
+
+def test_minimising_it_carves_to_the_silhouettes_and_grows_into_them():
+    grid, cams = _setup()
+    masks = _masks(grid, cams, _sphere(grid, 0.5, (0.1, 0.0, 0.0)))
+    d_true = (grid.vertices - torch.tensor([0.1, 0.0, 0.0])).norm(dim=1)
+    # carve: a ball far too large loses everything the views see outside the sphere (beyond a lattice spacing)
+    carved = _fit(_sphere(grid, 0.9), grid, cams, masks)
+    far = d_true > 0.5 + 2 * grid.grid.spacing
+    assert float((carved[far] < 0).float().mean()) < 0.02
+    # growth: a small ball off-centre grows into the masks (free lattice values grow single points, whose tets
+    # cover part of each pixel; the net's smoothness and the rasterised mask loss do the rest in MeTTA)
+    small = _sphere(grid, 0.15, (-0.2, 0.1, 0.0))
+    for sdf, lo, hi in ((small, 0.0, 0.2), (_fit(small, grid, cams, masks, steps=300), 0.7, 1.0)):
+        got = _masks(grid, cams, sdf)
+        assert lo <= float((got * masks).sum() / masks.sum()) <= hi  # share of the masks covered
+        assert float((got * (1 - masks)).sum() / masks.sum()) < 0.03  # nothing grows outside them
+
+
+def test_pixels_the_mask_covers_in_part_and_points_outside_the_image_are_free():
+    grid, _ = _setup()
+    sdf = _sphere(grid, 0.5).requires_grad_(True)
+    cam = VirtualCamera(0.0, 0.0, 3.0, fov_deg=15.0)()  # sees only the middle of the lattice
+    lattice_silhouette_loss(sdf, grid.vertices, [cam], torch.full((1, SIZE, SIZE), 0.5), RES, 0.01).backward()
+    assert float(sdf.grad.abs().max()) == 0.0  # every pixel covered in part: no constraint either way
+    sdf.grad = None
+    lattice_silhouette_loss(sdf, grid.vertices, [cam], torch.zeros(1, SIZE, SIZE), RES, 0.01).backward()
+    uv, z = project(grid.vertices, cam, RES)
+    seen = ((uv >= 0) & (uv < RES)).all(1) & (z > 0)
+    g, inside = sdf.grad, sdf.detach() < 0.01
+    assert bool((g[~seen] == 0).all())  # outside the image: free
+    assert bool((g[seen & inside] < 0).all()) and bool((g[seen & ~inside] == 0).all())  # seen: carved to the margin
