@@ -24,7 +24,8 @@ from .data import DataConfig
 from .depth_data import DepthDataConfig, ensure_data
 from .pifu_data import CAM_DIST
 from .pifu_train import recolour
-from .train import NORM_MEAN, NORM_STD, WEIGHTS_DIR, _progress_fn, git_commit, record_head, spec_head, write_artifacts
+from .train import (NORM_MEAN, NORM_STD, WEIGHTS_DIR, _progress_fn, fit_one_cycle, git_commit, record_head, seed_torch,
+                    spec_head, write_artifacts)
 
 
 @dataclass(frozen=True)
@@ -103,35 +104,20 @@ def train(cfg: DepthTrainConfig, out_dir=WEIGHTS_DIR, cache_dir=None, log=print)
     n_tr = n_all - cfg.held_out
     val = np.arange(n_tr, n_all)
 
-    torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    torch.use_deterministic_algorithms(True)
+    seed_torch(cfg)
     model = TwoDepthNet(cfg.data.base.input_size, cfg.width)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    steps = (n_tr + cfg.batch - 1) // cfg.batch
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.epochs * steps, pct_start=0.15)
-    g = torch.Generator().manual_seed(cfg.seed)
-    curve, t0 = [], time.perf_counter()
-    for ep in range(cfg.epochs):
-        model.train()
-        perm = torch.randperm(n_tr, generator=g).numpy()
-        flips = torch.rand(n_tr, generator=g) < 0.5
-        tot, seen = 0.0, 0
-        for s in range(0, n_tr, cfg.batch):
-            idx = np.sort(perm[s:s + cfg.batch])
-            x, d, hit = _batch(arrays, idx, flips[s:s + cfg.batch])
-            if cfg.recolour > 0:
-                recolour(x, g, cfg.recolour)
-            loss = masked_l1(model(x), d, hit)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            tot += loss.item() * len(idx)
-            seen += len(idx)
-        curve.append({"epoch": ep + 1, "l1": tot / seen, "elapsed_s": time.perf_counter() - t0})
-        log(f"epoch {ep + 1}/{cfg.epochs} l1 {tot / seen:.4f} {curve[-1]['elapsed_s']:.0f}s")
-    t_train = time.perf_counter() - t0
+
+    def step(idx, flips, g):
+        x, d, hit = _batch(arrays, idx, flips)
+        if cfg.recolour > 0:
+            recolour(x, g, cfg.recolour)
+        return masked_l1(model(x), d, hit), ()
+
+    def describe(ep, loss, parts, elapsed):
+        return ({"epoch": ep, "l1": loss, "elapsed_s": elapsed},
+                f"epoch {ep}/{cfg.epochs} l1 {loss:.4f} {elapsed:.0f}s")
+
+    curve, t_train = fit_one_cycle(model, cfg, n_tr, step, describe, log)
     metrics = evaluate(model, arrays, val)
     log(f"held-out: near {metrics['near_mae']:.4f}, far {metrics['far_mae']:.4f}, thickness "
         f"{metrics['thickness_mae']:.4f} (model units, n={metrics['n']})")

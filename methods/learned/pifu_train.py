@@ -22,7 +22,8 @@ import numpy as np
 
 from .data import DataConfig
 from .pifu_data import CAM_DIST, PifuDataConfig, ensure_data
-from .train import NORM_MEAN, NORM_STD, WEIGHTS_DIR, _progress_fn, git_commit, record_head, spec_head, write_artifacts
+from .train import (NORM_MEAN, NORM_STD, WEIGHTS_DIR, _progress_fn, fit_one_cycle, git_commit, record_head, seed_torch,
+                    spec_head, write_artifacts)
 
 
 @dataclass(frozen=True)
@@ -138,34 +139,18 @@ def train(cfg: PifuTrainConfig, out_dir=WEIGHTS_DIR, cache_dir=None, log=print) 
     val = np.arange(n_tr, n_all)
     n_near = int(round(cfg.data.n_points * cfg.data.near_fraction))
 
-    torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    torch.use_deterministic_algorithms(True)
+    seed_torch(cfg)
     model = PixelAlignedOcc(cfg.data.base.input_size, cfg.width, cfg.feat, cfg.hidden)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    steps = (n_tr + cfg.batch - 1) // cfg.batch
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.epochs * steps, pct_start=0.15)
-    g = torch.Generator().manual_seed(cfg.seed)
-    curve, t0 = [], time.perf_counter()
-    for ep in range(cfg.epochs):
-        model.train()
-        perm = torch.randperm(n_tr, generator=g).numpy()
-        flips = torch.rand(n_tr, generator=g) < 0.5
-        tot, seen = 0.0, 0
-        for s in range(0, n_tr, cfg.batch):
-            idx = np.sort(perm[s:s + cfg.batch])
-            x, v, p, y = _batch(arrays, idx, cfg.points, g, flips[s:s + cfg.batch], n_near, cfg.uniform_share,
-                                cfg.recolour)
-            loss = F.binary_cross_entropy_with_logits(model(x, v, p), y)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            tot += loss.item() * len(idx)
-            seen += len(idx)
-        curve.append({"epoch": ep + 1, "bce": tot / seen, "elapsed_s": time.perf_counter() - t0})
-        log(f"epoch {ep + 1}/{cfg.epochs} bce {tot / seen:.4f} {curve[-1]['elapsed_s']:.0f}s")
-    t_train = time.perf_counter() - t0
+
+    def step(idx, flips, g):
+        x, v, p, y = _batch(arrays, idx, cfg.points, g, flips, n_near, cfg.uniform_share, cfg.recolour)
+        return F.binary_cross_entropy_with_logits(model(x, v, p), y), ()
+
+    def describe(ep, loss, parts, elapsed):
+        return ({"epoch": ep, "bce": loss, "elapsed_s": elapsed},
+                f"epoch {ep}/{cfg.epochs} bce {loss:.4f} {elapsed:.0f}s")
+
+    curve, t_train = fit_one_cycle(model, cfg, n_tr, step, describe, log)
     metrics = evaluate(model, arrays, val)
     log(f"held-out: point accuracy {metrics['point_accuracy']:.4f}, IoU {metrics['point_iou_mean']:.3f} "
         f"(uniform points {metrics['uniform_point_iou_mean']:.3f}, n={metrics['n']})")

@@ -140,51 +140,21 @@ def train(cfg: TrainConfig, out_dir: str | Path = WEIGHTS_DIR, cache_dir=None, l
     n_tr = n_all - cfg.held_out if cfg.n_train is None else min(int(cfg.n_train), n_all - cfg.held_out)
     n = cfg.data.grid
 
-    torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    torch.use_deterministic_algorithms(True)
+    seed_torch(cfg)
     model = OccNet2D3D(cfg.data.input_size, n, cfg.width, cfg.latent, cfg.dec_channels)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    steps_per_epoch = (n_tr + cfg.batch - 1) // cfg.batch
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.epochs * steps_per_epoch,
-                                                pct_start=0.15)
-    g = torch.Generator().manual_seed(cfg.seed)
-    curve = []
-    t0 = time.perf_counter()
-    bar = None
-    if tty:
-        from tqdm import tqdm
 
-        bar = tqdm(total=cfg.epochs * steps_per_epoch, desc="train", unit="batch")
-    for ep in range(cfg.epochs):
-        model.train()
-        perm = torch.randperm(n_tr, generator=g).numpy()
-        flips = torch.rand(n_tr, generator=g) < 0.5
-        tot, parts, seen = 0.0, np.zeros(3), 0
-        for s in range(0, n_tr, cfg.batch):
-            idx = np.sort(perm[s:s + cfg.batch])
-            x, y, e = _batch(arrays, idx, n, flips[s:s + cfg.batch], cfg.target)
-            logits, elev = model(x)
-            loss, p = loss_fn(logits, elev, y, e, cfg.elev_weight)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            tot += loss.item() * len(idx)
-            parts += np.array(p) * len(idx)
-            seen += len(idx)
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(epoch=ep + 1, loss=f"{tot / seen:.4f}")
-        row = {"epoch": ep + 1, "loss": tot / seen, "bce": parts[0] / seen, "soft_iou_loss": parts[1] / seen,
-               "elev_smoothl1": parts[2] / seen, "elapsed_s": time.perf_counter() - t0}
-        curve.append(row)
-        if bar is None:
-            log(f"epoch {ep + 1}/{cfg.epochs} loss {row['loss']:.4f} (bce {row['bce']:.4f}, 1-softIoU "
-                f"{row['soft_iou_loss']:.4f}, elev {row['elev_smoothl1']:.4f}) {row['elapsed_s']:.0f}s")
-    if bar is not None:
-        bar.close()
-    t_train = time.perf_counter() - t0
+    def step(idx, flips, g):
+        x, y, e = _batch(arrays, idx, n, flips, cfg.target)
+        logits, elev = model(x)
+        return loss_fn(logits, elev, y, e, cfg.elev_weight)
+
+    def describe(ep, loss, parts, elapsed):
+        row = {"epoch": ep, "loss": loss, "bce": parts[0], "soft_iou_loss": parts[1], "elev_smoothl1": parts[2],
+               "elapsed_s": elapsed}
+        return row, (f"epoch {ep}/{cfg.epochs} loss {loss:.4f} (bce {parts[0]:.4f}, 1-softIoU {parts[1]:.4f}, "
+                     f"elev {parts[2]:.4f}) {elapsed:.0f}s")
+
+    curve, t_train = fit_one_cycle(model, cfg, n_tr, step, describe, log, bar=tty)
     metrics = evaluate(model, arrays, val, n)
     log(f"held-out: IoU {metrics['iou_mean']:.3f}, elevation error {metrics['elevation_abs_err_mean_deg']:.2f} deg "
         f"(n={metrics['n']})")
@@ -201,6 +171,63 @@ def train(cfg: TrainConfig, out_dir: str | Path = WEIGHTS_DIR, cache_dir=None, l
               "timings_s": {"data": t_data, "train": t_train, "total": time.perf_counter() - t_start},
               "median_radius_over_side": ratio}
     return write_artifacts(onnx_path, record, lambda r: spec_toml(cfg, r), log)
+
+
+def seed_torch(cfg) -> None:
+    """Every trainer's determinism, before its model is built (the initial weights draw from torch's global
+    generator): the global seed ``cfg.seed``, ``cfg.threads`` threads, deterministic kernels."""
+    import torch
+
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    torch.use_deterministic_algorithms(True)
+
+
+def fit_one_cycle(model, cfg, n_train: int, step, describe, log=print, bar: bool = False) -> tuple[list, float]:
+    """Every trainer's loop: AdamW (``cfg.lr``, ``cfg.weight_decay``) under a one-cycle schedule (peak at 15 %)
+    for ``cfg.epochs`` epochs of ``cfg.batch`` shapes. One generator seeded with ``cfg.seed`` draws each epoch's
+    permutation of the ``n_train`` training shapes, then a flip per shape (p = 0.5), and is handed on to
+    ``step(idx, flips, g) -> (loss, parts)``: the batch's mean loss tensor and a tuple of floats (may be empty),
+    both averaged over the epoch's shapes. ``describe(epoch, loss, parts, elapsed_s) -> (curve row, log line)``;
+    the line is logged unless ``bar`` (a tqdm bar on a TTY) shows the progress. Returns (curve, seconds)."""
+    import torch
+
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = (n_train + cfg.batch - 1) // cfg.batch
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.epochs * steps_per_epoch,
+                                                pct_start=0.15)
+    g = torch.Generator().manual_seed(cfg.seed)
+    curve, t0 = [], time.perf_counter()
+    pbar = None
+    if bar:
+        from tqdm import tqdm
+
+        pbar = tqdm(total=cfg.epochs * steps_per_epoch, desc="train", unit="batch")
+    for ep in range(cfg.epochs):
+        model.train()
+        perm = torch.randperm(n_train, generator=g).numpy()
+        flips = torch.rand(n_train, generator=g) < 0.5
+        tot, parts, seen = 0.0, 0.0, 0
+        for s in range(0, n_train, cfg.batch):
+            idx = np.sort(perm[s:s + cfg.batch])
+            loss, p = step(idx, flips[s:s + cfg.batch], g)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            tot += loss.item() * len(idx)
+            parts = parts + np.array(p, dtype=np.float64) * len(idx)
+            seen += len(idx)
+            if pbar is not None:
+                pbar.update(1)
+                pbar.set_postfix(epoch=ep + 1, loss=f"{tot / seen:.4f}")
+        row, line = describe(ep + 1, tot / seen, parts / seen, time.perf_counter() - t0)
+        curve.append(row)
+        if pbar is None:
+            log(line)
+    if pbar is not None:
+        pbar.close()
+    return curve, time.perf_counter() - t0
 
 
 def record_head(cfg, meta: dict, code_version: str, torch_version: str, parameters: int, n_train: int) -> dict:
