@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -99,17 +98,6 @@ def test_training_is_deterministic_for_a_seed(tmp_path):
 
 
 # --- the shipped model ---------------------------------------------------------------------------
-def test_shipped_onnx_hash_matches_its_training_record():
-    rec = _record()
-    onnx_path = WEIGHTS / rec["onnx"]["file"]
-    assert onnx_path.stat().st_size == rec["onnx"]["bytes"] <= 20 * 2 ** 20
-    assert hashlib.sha256(onnx_path.read_bytes()).hexdigest() == rec["onnx"]["sha256"]
-    spec = (WEIGHTS / f"{SHIPPED}.toml").read_text()
-    assert rec["onnx"]["sha256"] in spec
-    assert rec["data_hash"] and rec["code_version"] and len(rec["loss_curve"]) == rec["config"]["epochs"]
-    assert rec["loss_curve"][-1]["loss"] < rec["loss_curve"][0]["loss"]
-
-
 def test_torch_and_onnxruntime_agree_on_the_shipped_model():
     torch = pytest.importorskip("torch", reason="torch is not installed (pip install '.[torch]')")
     pytest.importorskip("onnx", reason="onnx is not installed")

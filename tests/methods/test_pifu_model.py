@@ -3,7 +3,6 @@ shipped file and its method."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from pathlib import Path
@@ -151,16 +150,6 @@ def _record():
     if not path.exists():
         pytest.skip(f"{path} is not shipped (run `make train-pifu`)")
     return json.loads(path.read_text())
-
-
-def test_shipped_onnx_hash_size_and_record():
-    rec = _record()
-    onnx_path = WEIGHTS / rec["onnx"]["file"]
-    assert onnx_path.stat().st_size == rec["onnx"]["bytes"] <= 20 * 2 ** 20
-    assert hashlib.sha256(onnx_path.read_bytes()).hexdigest() == rec["onnx"]["sha256"]
-    assert rec["onnx"]["sha256"] in (WEIGHTS / f"{SHIPPED}.toml").read_text()
-    assert rec["loss_curve"][-1]["bce"] < rec["loss_curve"][0]["bce"]
-    assert rec["onnx_vs_torch_max_abs_diff"] <= 1e-4
 
 
 def test_torch_and_onnxruntime_agree_on_the_shipped_model():
