@@ -47,6 +47,11 @@ def _protocols():
     return out
 
 
+def _assignments(pairs) -> dict:
+    """``["KEY=VALUE", ...]`` -> {KEY: VALUE parsed as a TOML value}."""
+    return {k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in pairs)}
+
+
 def _score(path, item, protocols, which=("one2345_approx", "onet")) -> dict:
     from svrbench.bench.eval.geometry import evaluate_files
 
@@ -206,8 +211,8 @@ def cmd_trace(a) -> dict:
     work = Path(a.work) / "trace" / item.id / ("_".join(a.set + a.prior_option) or "preset")
     prots = _protocols()
     ov = {"optim.time_budget_s": 0.0, "optim.trace_every": a.score_every}
-    ov.update({k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in a.set)})
-    po = {k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in a.prior_option)}
+    ov.update(_assignments(a.set))
+    po = _assignments(a.prior_option)
     m = MettaMethod(id=a.variant, preset="cpu", init=a.init, overrides=ov, prior_options=po, export_obj=False,
                     threads=1)
     h_path, hv, hf, _ = _hull_oracle(view, ctx, work)
@@ -336,8 +341,9 @@ def cmd_trace(a) -> dict:
     ph, pg = samples(hv, hf), samples(gt.vertices, gt.faces)
     refs["distance_spacings"] = {"init_to_hull": dist(p0, ph), "final_to_hull": dist(pf, ph),
                                  "init_to_gt": dist(p0, pg), "final_to_gt": dist(pf, pg), "hull_to_gt": dist(ph, pg)}
-    out = {"item": item.id, "dataset": a.dataset, "variant": a.variant, "init": a.init, "overrides": ov, "prior_options": po,
-           "wall_s": round(wall, 1), "iterations": rec.meta["iterations"], "foam_restarts": rec.meta["foam_restarts"],
+    out = {"item": item.id, "dataset": a.dataset, "variant": a.variant, "init": a.init, "overrides": ov,
+           "prior_options": po, "wall_s": round(wall, 1), "iterations": rec.meta["iterations"],
+           "foam_restarts": rec.meta["foam_restarts"],
            "peak_rss_mb": rec.meta["peak_rss_mb"], "radius_pre": rec.meta["radius_pre"],
            "gt_camera": [float(view.camera.elevation), float(view.camera.azimuth)],
            "final": _score(rec.mesh_path, item, prots), "hull": _score(h_path, item, prots), "refs": refs,

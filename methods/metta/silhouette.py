@@ -35,7 +35,7 @@ EPS = 1e-6  # a coarse pixel's coverage within this of 0 or 1 counts as entirely
 
 def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTensors], masks: Tensor,
                             res: int, margin: float) -> Tensor:
-    """``sdf`` (V,) at ``points`` (V,3); ``cams``: K cameras (their gradients are not used); ``masks`` (K,H,W)
+    """``sdf`` (V,) at ``points`` (V,3); ``cams``: K cameras (projected without gradient); ``masks`` (K,H,W)
     in [0,1] at those cameras; ``res``: the coarse pixel grid; ``margin``: the hinge's SDF margin (>= 0)."""
     if len(cams) != masks.shape[0]:
         raise ValueError(f"lattice_silhouette_loss: {len(cams)} cameras for {masks.shape[0]} masks")
@@ -44,12 +44,11 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
     pts = points.to(sdf.dtype)
     for cam, m in zip(cams, coarse):
         with torch.no_grad():
-            uv, z = project(pts, _detached(cam), res)
+            uv, z = project(pts, cam, res)
             ij = torch.floor(uv).long()
             ok = (z > 0) & (ij >= 0).all(1) & (ij < res).all(1)
             pix = ij[:, 1] * res + ij[:, 0]
-            cover = m.reshape(-1)
-            c = cover[pix.clamp(0, res * res - 1)]
+            c = m.reshape(-1)[pix.clamp(0, res * res - 1)]
             outside, inside = ok & (c <= EPS), ok & (c >= 1.0 - EPS)
         if bool(outside.any()):
             total = total + torch.relu(margin - sdf[outside]).mean()
@@ -60,11 +59,6 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
             hit = torch.unique(idx)
             total = total + torch.relu(low[hit] + margin).mean()
     return total / max(len(cams), 1)
-
-
-def _detached(cam: CameraTensors) -> CameraTensors:
-    return CameraTensors(cam.elevation.detach(), cam.azimuth.detach(), cam.radius.detach(), cam.fov_deg,
-                         cam.w2c.detach(), cam.position.detach(), cam.target.detach())
 
 
 __all__ = ["lattice_silhouette_loss"]
