@@ -41,7 +41,8 @@ SCHEMA: dict[str, dict[str, type]] = {
 
 
 PRE_ANGLES = ("always", "estimated")  # camera.pre_angles: which inits' viewpoints stage 1 calibrates (pre_lr_deg > 0)
-CHOICES = {("camera", "pre_angles"): PRE_ANGLES}
+LOSS_CHOICES = {"laplacian_kind": ("uniform", "cotangent")}  # the string-valued loss keys and their values
+CHOICES = {("camera", "pre_angles"): PRE_ANGLES, **{("losses", k): v for k, v in LOSS_CHOICES.items()}}
 
 
 def _section(name: str, keys: dict[str, type]) -> Field:

@@ -28,6 +28,8 @@ import torch
 
 from svrbench.bench.core.errors import InputError
 
+from .config import LOSS_CHOICES
+
 
 @dataclass(frozen=True)
 class LossWeights:
@@ -53,9 +55,9 @@ class LossWeights:
             raise InputError(where, f"unknown loss keys {bad}; known: {', '.join(known)}")
         out = {}
         for k, v in d.items():
-            if k == "laplacian_kind":
-                if v not in ("uniform", "cotangent"):
-                    raise InputError(where, f"laplacian_kind must be uniform or cotangent, got {v!r}")
+            if k in LOSS_CHOICES:
+                if v not in LOSS_CHOICES[k]:
+                    raise InputError(where, f"{k} must be one of {', '.join(LOSS_CHOICES[k])}, got {v!r}")
                 out[k] = v
                 continue
             try:

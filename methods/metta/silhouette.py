@@ -10,14 +10,16 @@ every lattice point is projected into it (undeformed positions; the deformation 
 - a pixel entirely outside the mask (mean 0): every point projecting there is outside the object, so
   ``relu(margin - sdf)`` for each of them (the visual hull's carve);
 - a pixel entirely inside (mean 1): some point on its ray is inside, so ``relu(min sdf + margin)`` over the
-  points projecting there (the one nearest to being inside is pushed in: growth toward the silhouette).
+  points projecting there that no view carves (the one nearest to being inside, within the views' visual hull,
+  is pushed in: growth toward the silhouette that no other view contradicts).
 
 Pixels the mask covers in part, and points outside the image, are not constrained. The loss of a view is the
 carve's mean over its carved points plus the growth's mean over its inside pixels; the term is the mean over
 views. SDF negative inside, in the normalised object frame of :mod:`.fit` (units of that frame).
 
 Weight ``losses.views_hull`` (0 = off, as in the CPU preset): measured only together with a coarser geometry
-hash grid, which raised the teapot from 72 to 88 but lost on other objects; not adopted (session 18).
+hash grid, which raised the teapot from 72 to 88 but lost on other objects; not adopted (session 18). Until
+session 19 the growth took any point of the ray, including points another view carves (docs/experiments/metta.md).
 """
 
 from __future__ import annotations
@@ -42,20 +44,26 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
     coarse = torch.nn.functional.interpolate(masks[:, None].to(sdf.dtype), size=(res, res), mode="area")[:, 0]
     total = sdf.sum() * 0.0
     pts = points.to(sdf.dtype)
-    for cam, m in zip(cams, coarse):
-        with torch.no_grad():
+    views = []
+    with torch.no_grad():
+        carved = torch.zeros(len(pts), dtype=torch.bool, device=sdf.device)
+        for cam, m in zip(cams, coarse):
             uv, z = project(pts, cam, res)
             ij = torch.floor(uv).long()
             ok = (z > 0) & (ij >= 0).all(1) & (ij < res).all(1)
             pix = ij[:, 1] * res + ij[:, 0]
             c = m.reshape(-1)[pix.clamp(0, res * res - 1)]
             outside, inside = ok & (c <= EPS), ok & (c >= 1.0 - EPS)
+            carved |= outside
+            views.append((pix, outside, inside))
+    for pix, outside, inside in views:
         if bool(outside.any()):
             total = total + torch.relu(margin - sdf[outside]).mean()
-        if bool(inside.any()):
-            idx = pix[inside]
+        grow = inside & ~carved
+        if bool(grow.any()):
+            idx = pix[grow]
             low = torch.full((res * res,), float("inf"), dtype=sdf.dtype, device=sdf.device)
-            low = low.scatter_reduce(0, idx, sdf[inside], reduce="amin", include_self=False)
+            low = low.scatter_reduce(0, idx, sdf[grow], reduce="amin", include_self=False)
             hit = torch.unique(idx)
             total = total + torch.relu(low[hit] + margin).mean()
     return total / max(len(cams), 1)

@@ -77,3 +77,26 @@ def test_pixels_the_mask_covers_in_part_and_points_outside_the_image_are_free():
     g, inside = sdf.grad, sdf.detach() < 0.01
     assert bool((g[~seen] == 0).all())  # outside the image: free
     assert bool((g[seen & inside] < 0).all()) and bool((g[seen & ~inside] == 0).all())  # seen: carved to the margin
+
+
+def test_growth_pushes_in_only_points_that_no_view_carves():
+    grid, cams = _setup()
+    masks = _masks(grid, cams, _sphere(grid, 0.5, (0.1, 0.0, 0.0)))
+    empty = _sphere(grid, 0.15, (-0.2, 0.1, 0.0)) + 0.3  # nothing inside: every inside pixel's ray grows a point
+    coarse = torch.nn.functional.interpolate(masks[:, None], size=(RES, RES), mode="area")[:, 0]
+    carved, nearest = torch.zeros(len(empty), dtype=torch.bool), torch.zeros(len(empty), dtype=torch.bool)
+    for cam, m in zip(cams, coarse):
+        uv, z = project(grid.vertices, cam, RES)
+        ij = torch.floor(uv).long()
+        ok = (z > 0) & (ij >= 0).all(1) & (ij < RES).all(1)
+        c = m.reshape(-1)[(ij[:, 1] * RES + ij[:, 0]).clamp(0, RES * RES - 1)]
+        carved |= ok & (c <= 1e-6)
+        pix = (ij[:, 1] * RES + ij[:, 0])[ok & (c >= 1 - 1e-6)]
+        for p in torch.unique(pix):  # each inside pixel's ray: its point nearest to inside, over all its points
+            on = torch.nonzero(ok & (c >= 1 - 1e-6))[:, 0][pix == p]
+            nearest[on[empty[on].argmin()]] = True
+    assert bool((nearest & carved).any())  # so growth over the whole ray would push carved points in
+    s = empty.clone().requires_grad_(True)
+    lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01).backward()
+    pushed_in = s.grad > 0  # growth's gradient; the carve's is negative
+    assert bool(pushed_in.any()) and not bool((pushed_in & carved).any())
