@@ -114,10 +114,11 @@ class MettaMethod:
     def _prior(self, view, ctx: MethodContext, device):
         """The prior object (``priors``/``zero123`` interface) or None for ``none``.
 
-        ``views``: a bank of GT renders (the project rasteriser, unlit albedo) at One-2-3-45's 8
-        relative poses around the *true* reference camera, at the render size; ``degraded`` adds
-        pose jitter, colour shift, blur and erosion (``prior_options``: pose_jitter_deg (3),
-        color_shift (0.1), blur_px (1.0), erode_px (1.0), seed; w_rgb, w_mask (1, 1)).
+        ``views``: a bank of GT renders (the project rasteriser, unlit albedo) at One-2-3-45's relative
+        poses around the *true* reference camera, at the render size (``prior_options.poses``: ``stage1``,
+        its 8 stage-1 views, or ``source``, its 32 source views); ``degraded`` adds pose jitter, colour
+        shift, blur and erosion (``prior_options``: pose_jitter_deg (3), color_shift (0.1), blur_px (1.0),
+        erode_px (1.0), seed; w_rgb, w_mask (1, 1)).
         ``zero123``: ``prior_options["path"]`` = the diffusers-layout checkpoint folder."""
         if self.prior_name == "none":
             return None
@@ -137,6 +138,10 @@ class MettaMethod:
             raise MethodFailed(f"{self.id}: the views prior needs the GT mesh (context.gt_path is not set)")
         kind = opts.pop("mode")
         w = {k: float(opts.pop(k)) for k in ("w_rgb", "w_mask") if k in opts}
+        poses = opts.pop("poses", "stage1")
+        if poses not in priors.POSES:
+            raise InputError(f"method {self.id!r}", f"prior_options.poses must be one of {', '.join(priors.POSES)}, "
+                             f"got {poses!r}")
         deg = None
         if kind == "degraded":
             d = {"pose_jitter_deg": 3.0, "color_shift": 0.1, "blur_px": 1.0, "erode_px": 1.0, "seed": int(ctx.seed)}
@@ -145,7 +150,7 @@ class MettaMethod:
         if opts:
             raise InputError(f"method {self.id!r}", f"unknown prior_options {sorted(opts)}")
         size = int(self.cfg["optim"]["render_res"])
-        d_elev, d_azim = priors.default_deltas(float(view.camera.elevation))
+        d_elev, d_azim = priors.default_deltas(float(view.camera.elevation), poses)
         bank = priors.gt_view_bank(priors.raster_view_fn(ctx.gt_path, ctx.gt_frame), view.camera.resized(size),
                                    d_elev, d_azim, deg)
         return priors.ViewsPrior(bank, kind, **w)

@@ -30,7 +30,7 @@ from .vcam import NOVEL_AZIMUTH, NOVEL_ELEVATION, CameraTensors, VirtualCamera, 
 from svrbench.bench.core.color import srgb_to_linear
 from svrbench.bench.render.mitsuba import RenderScene
 from svrbench.bench.render.raster import RasterScene
-from svrbench.methods.one2345.poses import relative_camera, stage1_deltas
+from svrbench.methods.one2345.poses import relative_camera, source_deltas, stage1_deltas
 
 
 @dataclass(frozen=True, eq=False)
@@ -144,9 +144,15 @@ class ViewBank:
     meta: dict = field(default_factory=dict)
 
 
-def default_deltas(ref_elevation_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-2-3-45's 8 stage-1 relative poses (``one2345/poses.py``) as (d_elev, d_azim) deg."""
-    d = np.array(stage1_deltas(ref_elevation_deg), dtype=np.float64)
+POSES = ("stage1", "source")  # the views prior's bank: One-2-3-45's 8 stage-1 views, or its 32 source views
+
+
+def default_deltas(ref_elevation_deg: float, poses: str = "stage1") -> tuple[np.ndarray, np.ndarray]:
+    """One-2-3-45's relative poses (``one2345/poses.py``) as (d_elev, d_azim) deg: ``stage1``, the 8 stage-1
+    views; ``source``, the 32 stage-2 source views its reconstruction module (and ``one2345-oracle``'s hull) sees."""
+    if poses not in POSES:
+        raise ValueError(f"views prior poses must be one of {', '.join(POSES)}, got {poses!r}")
+    d = np.array((stage1_deltas if poses == "stage1" else source_deltas)(ref_elevation_deg), dtype=np.float64)
     return -d[:, 0], d[:, 1]
 
 
@@ -257,4 +263,4 @@ class ViewsPrior:
 
 
 __all__ = ["Rendered", "Reference", "NovelViews", "Prior", "RenderFn", "NoPrior", "Degradation", "ViewBank",
-           "default_deltas", "gt_view_bank", "degrade", "ViewsPrior"]
+           "POSES", "default_deltas", "gt_view_bank", "degrade", "ViewsPrior"]

@@ -240,6 +240,9 @@ def test_views_oracle_runs_and_needs_gt(sphere_item, tmp_path):
     assert rec.meta["trace"][0]["losses"]["hull"] > 0.0  # the init (hull1v's inflation) is not the GT's hull
     with pytest.raises(MethodFailed, match="GT mesh"):
         _run(view, tmp_path / "b", variant="metta-views-oracle", export_obj=False)
+    with pytest.raises(InputError, match="poses"):
+        _run(view, tmp_path / "c", variant="metta-views-oracle", gt=gt, export_obj=False,
+             prior_options={"poses": "all"})
 
 
 def test_inits(sphere_item, tmp_path):

@@ -328,6 +328,17 @@ def _disk_view(size=64, radius=20.0, calls=None):
     return render
 
 
+def test_the_source_poses_are_the_four_nearby_views_of_each_stage1_pose():
+    de1, da1 = default_deltas(30.0)
+    de, da = default_deltas(30.0, "source")
+    assert len(de) == 32
+    for k in range(8):  # elevation = -polar: (-10, 0) in polar is 10 deg up
+        got = sorted(zip(de[4 * k:4 * k + 4] - de1[k], da[4 * k:4 * k + 4] - da1[k]))
+        assert np.allclose(got, sorted([(10, 0), (-10, 0), (0, -10), (0, 10)]))
+    with pytest.raises(ValueError, match="poses"):
+        default_deltas(30.0, "all")
+
+
 def test_degraded_views_differ_in_the_controlled_way():
     de, da = default_deltas(30.0)
     assert len(de) == 8 and de[0] == 0 and da[1] == 90
