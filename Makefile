@@ -66,9 +66,10 @@ train-pifu:
 	$(PY) -m svrbench.methods.learned.pifu_train --id pifu-procedural-ours --shapes 3200 --held-out 200 --epochs 48 --batch 16 --points 1024 --uniform-share 0.5 --lr 2e-3 --seed 0 --threads 1
 
 # Reproduce the two-depth silhouette model (methods/learned/weights/depthhull-procedural-ours.*) from scratch:
-# the same 3,200 procedural views with each crop pixel's near / far surface depth (~3 min), 30 epochs, one torch thread.
+# 6,400 procedural views (200 held out) with each crop pixel's near / far surface depth (~10 min), 15 epochs, one torch
+# thread (42-56 min in all on the shared 2-core box; 3,200 x 30 until session 19: BENCHMARKS.md).
 train-depth:
-	$(PY) -m svrbench.methods.learned.depth_train --id depthhull-procedural-ours --shapes 3200 --held-out 200 --epochs 30 --batch 16 --width 24 --lr 2e-3 --seed 0 --threads 1
+	$(PY) -m svrbench.methods.learned.depth_train --id depthhull-procedural-ours --shapes 6400 --held-out 200 --epochs 15 --batch 16 --width 24 --lr 2e-3 --seed 0 --threads 1
 
 clean:
 	rm -rf runs .pytest_cache
