@@ -138,10 +138,10 @@ class MettaMethod:
             raise MethodFailed(f"{self.id}: the views prior needs the GT mesh (context.gt_path is not set)")
         kind = opts.pop("mode")
         w = {k: float(opts.pop(k)) for k in ("w_rgb", "w_mask") if k in opts}
-        poses = opts.pop("poses", "stage1")
-        if poses not in priors.POSES:
-            raise InputError(f"method {self.id!r}", f"prior_options.poses must be one of {', '.join(priors.POSES)}, "
-                             f"got {poses!r}")
+        try:
+            d_elev, d_azim = priors.default_deltas(float(view.camera.elevation), opts.pop("poses", "stage1"))
+        except ValueError as e:
+            raise InputError(f"method {self.id!r}", f"prior_options: {e}") from None
         deg = None
         if kind == "degraded":
             d = {"pose_jitter_deg": 3.0, "color_shift": 0.1, "blur_px": 1.0, "erode_px": 1.0, "seed": int(ctx.seed)}
@@ -150,7 +150,6 @@ class MettaMethod:
         if opts:
             raise InputError(f"method {self.id!r}", f"unknown prior_options {sorted(opts)}")
         size = int(self.cfg["optim"]["render_res"])
-        d_elev, d_azim = priors.default_deltas(float(view.camera.elevation), poses)
         bank = priors.gt_view_bank(priors.raster_view_fn(ctx.gt_path, ctx.gt_frame), view.camera.resized(size),
                                    d_elev, d_azim, deg)
         return priors.ViewsPrior(bank, kind, **w)
