@@ -6,7 +6,9 @@ with AdamW and a one-cycle schedule (L1 on the near and far depths of the crop p
 shape), and writes ``<out>/<id>.onnx``, ``<id>.json`` (configs, seed, data hash, git commit, loss curve,
 held-out depth errors, torch vs onnxruntime difference, the ONNX sha256) and ``<id>.toml`` (the spec the
 ONNX adapter loads; output kind ``depth_interval``). Augmentation: a left-right flip of the image and its
-depth maps (the frame is mirror-symmetric in x; depths do not change), and ``recolour`` (``pifu_train``).
+depth maps (the frame is mirror-symmetric in x; depths do not change), ``recolour`` (``pifu_train``), and
+``unlit``: with that probability an image's RGB inside its mask becomes its mean colour there (a flat,
+unshaded object: scanned objects are shown unlit). ``mask_only`` trains a silhouette-only network.
 Deterministic for a seed, like ``train``.
 """
 
@@ -36,6 +38,8 @@ class DepthTrainConfig:
     epochs: int = 30
     batch: int = 16
     recolour: float = 0.0
+    unlit: float = 0.0
+    mask_only: bool = False
     lr: float = 2e-3
     weight_decay: float = 1e-4
     seed: int = 0
@@ -60,6 +64,20 @@ def _batch(arrays, idx, flip=None):
     if flip is not None and bool(flip.any()):
         x[flip], depth[flip], hit[flip] = x[flip].flip(-1), depth[flip].flip(-1), hit[flip].flip(-1)
     return x, depth, hit
+
+
+def unlit(x, g, p: float):
+    """In place on normalised images (B,4,S,S): with probability ``p`` an image's RGB inside its mask is set
+    to its mean there (the shading removed)."""
+    import torch
+
+    pick = torch.rand(x.shape[0], generator=g) < p
+    for i in torch.nonzero(pick)[:, 0].tolist():
+        inside = x[i, 3:4] > 0
+        if bool(inside.any()):
+            mean = (x[i, :3] * inside).sum((1, 2), keepdim=True) / inside.sum()
+            x[i, :3] = torch.where(inside, mean, x[i, :3])
+    return x
 
 
 def masked_l1(pred, target, hit):
@@ -105,12 +123,14 @@ def train(cfg: DepthTrainConfig, out_dir=WEIGHTS_DIR, cache_dir=None, log=print)
     val = np.arange(n_tr, n_all)
 
     seed_torch(cfg)
-    model = TwoDepthNet(cfg.data.base.input_size, cfg.width)
+    model = TwoDepthNet(cfg.data.base.input_size, cfg.width, mask_only=cfg.mask_only)
 
     def step(idx, flips, g):
         x, d, hit = _batch(arrays, idx, flips)
         if cfg.recolour > 0:
             recolour(x, g, cfg.recolour)
+        if cfg.unlit > 0:
+            unlit(x, g, cfg.unlit)
         return masked_l1(model(x), d, hit), ()
 
     def describe(ep, loss, parts, elapsed):
@@ -164,6 +184,8 @@ def main(argv=None) -> int:
     ap.add_argument("--epochs", type=int, default=c.epochs)
     ap.add_argument("--batch", type=int, default=c.batch)
     ap.add_argument("--recolour", type=float, default=c.recolour, help="appearance augmentation probability")
+    ap.add_argument("--unlit", type=float, default=c.unlit, help="flat-colour (unshaded) augmentation probability")
+    ap.add_argument("--mask-only", action="store_true", help="a silhouette-only network (RGB ignored)")
     ap.add_argument("--lr", type=float, default=c.lr)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=c.threads)
@@ -172,7 +194,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cache-dir", default=None)
     a = ap.parse_args(argv)
     cfg = replace(c, id=a.id, data=DepthDataConfig(base=DataConfig(n_shapes=a.shapes)), held_out=a.held_out,
-                  epochs=a.epochs, batch=a.batch, recolour=a.recolour, lr=a.lr, seed=a.seed, threads=a.threads,
+                  epochs=a.epochs, batch=a.batch, recolour=a.recolour, unlit=a.unlit, mask_only=a.mask_only, lr=a.lr, seed=a.seed, threads=a.threads,
                   width=a.width)
     train(cfg, a.out, a.cache_dir, log=lambda s: print(s, flush=True))
     return 0

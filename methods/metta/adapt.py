@@ -291,7 +291,8 @@ def adapt(scene: Scene, ref_rgb: torch.Tensor, ref_mask: torch.Tensor, color_spa
                 terms["laplacian"] = laplacian_loss(verts, faces, w.laplacian_kind)
             if hull and w.views_hull > 0:  # the views' masks on the SDF lattice (silhouette.py; svrbench)
                 terms["hull"] = lattice_silhouette_loss(sdf, scene.grid.vertices, *prior.silhouettes(reference),
-                                                        res=scene.grid.grid.resolution, margin=w.views_hull_margin)
+                                                        res=scene.grid.grid.resolution, margin=w.views_hull_margin,
+                                                        fill=w.views_hull_fill)
             if prior is not None and w.prior > 0:
                 cams = prior.views(vc, int(o["novel_views"]), generator)
                 terms["prior"] = prior.loss(render_fn, reference, cams, it)

@@ -33,7 +33,7 @@ SCHEMA: dict[str, dict[str, type]] = {
               "max_bad_steps": int, "max_face_growth": float, "foam_retries": int, "foam_lr_factor": float,
               "weight_decay": float},
     "losses": {"photo": float, "mask": float, "prior": float, "views_prior": float, "views_hull": float,
-               "views_hull_margin": float, "sdf_start": float, "sdf_end": float,
+               "views_hull_margin": float, "views_hull_fill": float, "sdf_start": float, "sdf_end": float,
                "sdf_ramp": float, "sdf_mult": float, "laplacian": float, "laplacian_start": float,
                "laplacian_kind": str},
     "export": {"tex_res": int, "pad": int},

@@ -12,7 +12,7 @@ official code; ``../shared/reviews/metta-official-settings.md`` §4).
 - prior (SDS or view supervision): λ = 1; the GT-views stand-in (``metta-views-*``) x ``views_prior`` on top
   (svrbench, not official; 1 = the same weight as SDS; docs/experiments/metta.md, session 14);
 - hull: ``views_hull`` x the views' silhouettes on the SDF lattice (``silhouette.py``; svrbench, not official:
-  the views stand-in only, whose masks it reads; 0 = off).
+  the views stand-in only, whose masks it reads; 0 = off), its fill part x ``views_hull_fill`` within it.
 
 ``N`` = the run's iteration count. :class:`LossWeights` holds the preset values;
 :func:`assemble` returns the total and a dict of float terms (unweighted) for the trace.
@@ -39,6 +39,7 @@ class LossWeights:
     views_prior: float = 1.0  # x prior when the prior is the views stand-in (not Zero123's SDS)
     views_hull: float = 0.0  # the views' silhouettes on the SDF lattice (silhouette.py; views stand-in only)
     views_hull_margin: float = 0.01  # its hinge margin (SDF units of the normalised frame)
+    views_hull_fill: float = 0.0  # the term's fill part, relative (silhouette.py: the views' hull pushed inside)
     sdf_start: float = 0.6
     sdf_end: float = 0.01
     sdf_ramp: float = 0.25

@@ -13,9 +13,14 @@ every lattice point is projected into it (undeformed positions; the deformation 
   points projecting there that no view carves (the one nearest to being inside, within the views' visual hull,
   is pushed in: growth toward the silhouette that no other view contradicts).
 
+- fill (weight ``fill``, relative; ``losses.views_hull_fill``, 0 = off): a point that projects into a wholly
+  inside pixel of every view that sees it lies in the views' visual hull, so ``relu(sdf + margin)`` over all
+  such points: the hull carved from the views is filled, and the other terms may only refine it. Concavities
+  no silhouette shows (a bowl's inside) are filled with it, as the hull fills them.
+
 Pixels the mask covers in part, and points outside the image, are not constrained. The loss of a view is the
 carve's mean over its carved points plus the growth's mean over its inside pixels; the term is the mean over
-views. SDF negative inside, in the normalised object frame of :mod:`.fit` (units of that frame).
+views, plus ``fill`` x the fill's mean over the hull's points. SDF negative inside, in the normalised object frame of :mod:`.fit` (units of that frame).
 
 Weight ``losses.views_hull`` (0 = off, as in the CPU preset): measured only together with a coarser geometry
 hash grid, which raised the teapot from 72 to 88 but lost on other objects; not adopted (session 18). Until
@@ -36,9 +41,11 @@ EPS = 1e-6  # a coarse pixel's coverage within this of 0 or 1 counts as entirely
 
 
 def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTensors], masks: Tensor,
-                            res: int, margin: float) -> Tensor:
+                            res: int, margin: float, fill: float = 0.0) -> Tensor:
     """``sdf`` (V,) at ``points`` (V,3); ``cams``: K cameras (projected without gradient); ``masks`` (K,H,W)
-    in [0,1] at those cameras; ``res``: the coarse pixel grid; ``margin``: the hinge's SDF margin (>= 0)."""
+    in [0,1] at those cameras; ``res``: the coarse pixel grid; ``margin``: the hinge's SDF margin (>= 0);
+    ``fill`` (>= 0): the weight of the fill part, ``relu(sdf + margin)`` over the points that project into
+    a wholly-inside pixel of every view that sees them (the views' visual hull filled)."""
     if len(cams) != masks.shape[0]:
         raise ValueError(f"lattice_silhouette_loss: {len(cams)} cameras for {masks.shape[0]} masks")
     coarse = torch.nn.functional.interpolate(masks[:, None].to(sdf.dtype), size=(res, res), mode="area")[:, 0]
@@ -47,6 +54,8 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
     views = []
     with torch.no_grad():
         carved = torch.zeros(len(pts), dtype=torch.bool, device=sdf.device)
+        seen_in = torch.zeros_like(carved)
+        not_in = torch.zeros_like(carved)
         for cam, m in zip(cams, coarse):
             uv, z = project(pts, cam, res)
             ij = torch.floor(uv).long()
@@ -55,6 +64,8 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
             c = m.reshape(-1)[pix.clamp(0, res * res - 1)]
             outside, inside = ok & (c <= EPS), ok & (c >= 1.0 - EPS)
             carved |= outside
+            seen_in |= inside
+            not_in |= ok & ~inside
             views.append((pix, outside, inside))
     for pix, outside, inside in views:
         if bool(outside.any()):
@@ -66,7 +77,11 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
             low = low.scatter_reduce(0, idx, sdf[grow], reduce="amin", include_self=False)
             hit = torch.unique(idx)
             total = total + torch.relu(low[hit] + margin).mean()
-    return total / max(len(cams), 1)
+    total = total / max(len(cams), 1)
+    filled = seen_in & ~not_in
+    if fill > 0 and bool(filled.any()):
+        total = total + fill * torch.relu(sdf[filled] + margin).mean()
+    return total
 
 
 __all__ = ["lattice_silhouette_loss"]

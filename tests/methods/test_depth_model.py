@@ -146,6 +146,50 @@ def test_tiny_network_learns_keeps_far_behind_near_and_torch_matches_onnx(tmp_pa
     assert got.shape == (2, 2, 16, 16) and np.abs(ref - got).max() <= 1e-4
 
 
+def test_a_mask_only_network_ignores_colour_and_its_onnx_too(tmp_path):
+    torch = pytest.importorskip("torch", reason="torch is not installed (pip install '.[torch]')")
+    pytest.importorskip("onnx", reason="onnx is not installed")
+    import onnxruntime as ort
+
+    from svrbench.methods.learned.depth_model import TwoDepthNet, export_onnx
+
+    torch.manual_seed(0)
+    x = torch.from_numpy(np.random.default_rng(1).uniform(-1, 1, (1, 4, 16, 16)).astype(np.float32))
+    recoloured = x.clone()
+    recoloured[:, :3] = -recoloured[:, :3]
+    remasked = x.clone()
+    remasked[:, 3] = -remasked[:, 3]
+    for mask_only in (False, True):
+        model = TwoDepthNet(16, width=4, latent=16, mask_only=mask_only).eval()
+        with torch.no_grad():
+            a, b, c = model(x), model(recoloured), model(remasked)
+        assert (torch.equal(a, b)) == mask_only  # colour changes the output unless the network is mask-only
+        assert not torch.equal(a, c)  # the mask always does
+    export_onnx(model, tmp_path / "m.onnx", 16)
+    sess = ort.InferenceSession(str(tmp_path / "m.onnx"), providers=["CPUExecutionProvider"])
+    ga, gb = (sess.run(None, {"image": t.numpy()})[0] for t in (x, recoloured))
+    assert np.array_equal(ga, gb) and np.abs(ga - a.numpy()).max() <= 1e-5
+
+
+def test_unlit_augmentation_flattens_the_colour_inside_the_mask_only():
+    torch = pytest.importorskip("torch", reason="torch is not installed (pip install '.[torch]')")
+    from svrbench.methods.learned.depth_train import unlit
+
+    x = torch.from_numpy(np.random.default_rng(2).uniform(-1, 1, (3, 4, 8, 8)).astype(np.float32))
+    x[:, 3] = -1.0
+    x[:, 3, 2:6, 1:5] = 1.0  # the mask: a 4 x 4 square
+    inside = x[0, 3] > 0
+    before = x.clone()
+    unlit(x, torch.Generator().manual_seed(0), 1.0)
+    for i in range(3):
+        for ch in range(3):
+            assert torch.allclose(x[i, ch][inside], before[i, ch][inside].mean().expand(16), atol=1e-6)
+        assert torch.equal(x[i, :, ~inside], before[i, :, ~inside]) and torch.equal(x[i, 3], before[i, 3])
+    y = before.clone()
+    unlit(y, torch.Generator().manual_seed(0), 0.0)
+    assert torch.equal(y, before)
+
+
 def test_training_end_to_end_writes_a_loadable_spec(tmp_path):
     pytest.importorskip("torch", reason="torch is not installed (pip install '.[torch]')")
     pytest.importorskip("onnx", reason="onnx is not installed")

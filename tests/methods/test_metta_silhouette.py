@@ -100,3 +100,38 @@ def test_growth_pushes_in_only_points_that_no_view_carves():
     lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01).backward()
     pushed_in = s.grad > 0  # growth's gradient; the carve's is negative
     assert bool(pushed_in.any()) and not bool((pushed_in & carved).any())
+
+
+def test_fill_pushes_in_exactly_the_points_every_seeing_view_has_inside():
+    grid, cams = _setup()
+    masks = _masks(grid, cams, _sphere(grid, 0.5, (0.1, 0.0, 0.0)))
+    empty = _sphere(grid, 0.15) + 0.3  # nothing inside: the carve has no gradient here, growth and fill do
+    coarse = torch.nn.functional.interpolate(masks[:, None], size=(RES, RES), mode="area")[:, 0]
+    seen_in, not_in = torch.zeros(len(empty), dtype=torch.bool), torch.zeros(len(empty), dtype=torch.bool)
+    for cam, m in zip(cams, coarse):  # the views' hull, derived here independently of silhouette.py
+        uv, z = project(grid.vertices, cam, RES)
+        ij = torch.floor(uv).long()
+        ok = (z > 0) & (ij >= 0).all(1) & (ij < RES).all(1)
+        c = m.reshape(-1)[(ij[:, 1] * RES + ij[:, 0]).clamp(0, RES * RES - 1)]
+        seen_in |= ok & (c >= 1 - 1e-6)
+        not_in |= ok & (c < 1 - 1e-6)
+    hull = seen_in & ~not_in
+    grads = []
+    for fill in (0.0, 1.0):
+        s = empty.clone().requires_grad_(True)
+        lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01, fill=fill).backward()
+        grads.append(s.grad.clone())
+    extra = grads[1] - grads[0]  # the fill part's gradient alone
+    assert bool(hull.any()) and torch.allclose(extra[hull], torch.full((int(hull.sum()),), 1.0 / int(hull.sum())))
+    assert bool((extra[~hull] == 0).all())
+    # minimised with fill, the empty lattice becomes the views' hull of wholly-inside coarse pixels (so up to a
+    # coarse pixel inside each silhouette), nothing outside the masks
+    s = empty.clone().requires_grad_(True)
+    opt = torch.optim.Adam([s], lr=0.02)
+    for _ in range(150):
+        opt.zero_grad()
+        lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01, fill=1.0).backward()
+        opt.step()
+    assert bool((s.detach()[hull] < 0).all())
+    got = _masks(grid, cams, s.detach())
+    assert float((got * masks).sum() / masks.sum()) > 0.7 and float((got * (1 - masks)).sum() / masks.sum()) < 0.03
