@@ -87,7 +87,8 @@ def _hull_oracle(view, ctx, work: Path):
 
 
 def _own_hull(view, ctx, size: int, work: Path, name: str):
-    """The visual hull of MeTTA's own supervision: the views prior's 8 bank masks and the reference mask,
+    """The visual hull of MeTTA's own supervision: the views prior's bank masks (its default poses, the 32
+    source views since session 20) and the reference mask,
     at the true camera resized to ``size`` (as ``MettaMethod._prior`` builds the bank)."""
     import numpy as np
 

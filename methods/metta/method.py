@@ -115,8 +115,8 @@ class MettaMethod:
         """The prior object (``priors``/``zero123`` interface) or None for ``none``.
 
         ``views``: a bank of GT renders (the project rasteriser, unlit albedo) at One-2-3-45's relative
-        poses around the *true* reference camera, at the render size (``prior_options.poses``: ``stage1``,
-        its 8 stage-1 views, or ``source``, its 32 source views); ``degraded`` adds pose jitter, colour
+        poses around the *true* reference camera, at the render size (``prior_options.poses``: ``source``,
+        its 32 source views (the default), or ``stage1``, its 8 stage-1 views); ``degraded`` adds pose jitter, colour
         shift, blur and erosion (``prior_options``: pose_jitter_deg (3), color_shift (0.1), blur_px (1.0),
         erode_px (1.0), seed; w_rgb, w_mask (1, 1)).
         ``zero123``: ``prior_options["path"]`` = the diffusers-layout checkpoint folder."""
@@ -139,7 +139,7 @@ class MettaMethod:
         kind = opts.pop("mode")
         w = {k: float(opts.pop(k)) for k in ("w_rgb", "w_mask") if k in opts}
         try:
-            d_elev, d_azim = priors.default_deltas(float(view.camera.elevation), opts.pop("poses", "stage1"))
+            d_elev, d_azim = priors.default_deltas(float(view.camera.elevation), opts.pop("poses", priors.DEFAULT_POSES))
         except ValueError as e:
             raise InputError(f"method {self.id!r}", f"prior_options: {e}") from None
         deg = None

@@ -145,9 +145,10 @@ class ViewBank:
 
 
 POSES = ("stage1", "source")  # the views prior's bank: One-2-3-45's 8 stage-1 views, or its 32 source views
+DEFAULT_POSES = "source"  # since session 20 (docs/experiments/metta.md); "stage1" until then
 
 
-def default_deltas(ref_elevation_deg: float, poses: str = "stage1") -> tuple[np.ndarray, np.ndarray]:
+def default_deltas(ref_elevation_deg: float, poses: str = DEFAULT_POSES) -> tuple[np.ndarray, np.ndarray]:
     """One-2-3-45's relative poses (``one2345/poses.py``) as (d_elev, d_azim) deg: ``stage1``, the 8 stage-1
     views; ``source``, the 32 stage-2 source views its reconstruction module (and ``one2345-oracle``'s hull) sees."""
     if poses not in POSES:
@@ -263,4 +264,4 @@ class ViewsPrior:
 
 
 __all__ = ["Rendered", "Reference", "NovelViews", "Prior", "RenderFn", "NoPrior", "Degradation", "ViewBank",
-           "POSES", "default_deltas", "gt_view_bank", "degrade", "ViewsPrior"]
+           "POSES", "DEFAULT_POSES", "default_deltas", "gt_view_bank", "degrade", "ViewsPrior"]

@@ -11,8 +11,7 @@ every lattice point is projected into it (undeformed positions; the deformation 
   ``relu(margin - sdf)`` for each of them (the visual hull's carve);
 - a pixel entirely inside (mean 1): some point on its ray is inside, so ``relu(min sdf + margin)`` over the
   points projecting there that no view carves (the one nearest to being inside, within the views' visual hull,
-  is pushed in: growth toward the silhouette that no other view contradicts).
-
+  is pushed in: growth toward the silhouette that no other view contradicts);
 - fill (weight ``fill``, relative; ``losses.views_hull_fill``, 0 = off): a point that projects into a wholly
   inside pixel of every view that sees it lies in the views' visual hull, so ``relu(sdf + margin)`` over all
   such points: the hull carved from the views is filled, and the other terms may only refine it. Concavities
@@ -20,11 +19,13 @@ every lattice point is projected into it (undeformed positions; the deformation 
 
 Pixels the mask covers in part, and points outside the image, are not constrained. The loss of a view is the
 carve's mean over its carved points plus the growth's mean over its inside pixels; the term is the mean over
-views, plus ``fill`` x the fill's mean over the hull's points. SDF negative inside, in the normalised object frame of :mod:`.fit` (units of that frame).
+views, plus ``fill`` x the fill's mean over the hull's points. SDF negative inside, in the normalised object
+frame of :mod:`.fit` (units of that frame).
 
-Weight ``losses.views_hull`` (0 = off, as in the CPU preset): measured only together with a coarser geometry
-hash grid, which raised the teapot from 72 to 88 but lost on other objects; not adopted (session 18). Until
-session 19 the growth took any point of the ray, including points another view carves (docs/experiments/metta.md).
+Weight ``losses.views_hull``: in the CPU preset since session 20 (1000, with ``views_hull_fill`` = 1 and the
+views prior's 32 source views), 0 before; session 18 measured it with a coarser geometry hash grid (not adopted),
+session 19 moved the growth inside the views' hull (until then it took any point of the ray, including points
+another view carves), session 20 added the fill (docs/experiments/metta.md).
 """
 
 from __future__ import annotations

@@ -220,6 +220,7 @@ def test_stage1_learns_the_angles_of_an_estimated_viewpoint_only():
 
 
 def test_views_oracle_runs_and_needs_gt(sphere_item, tmp_path):
+    from svrbench.methods.metta.config import load_hparams
     from svrbench.methods.registry import get_method
 
     _, view, gt = sphere_item
@@ -228,15 +229,16 @@ def test_views_oracle_runs_and_needs_gt(sphere_item, tmp_path):
         from svrbench.bench.render.raster import RasterScene  # noqa: F401  (pyrender/OSMesa)
 
         rec = _run(view, tmp_path, variant="metta-views-degraded", gt=gt, export_obj=False,
-                   overrides={"optim.iterations": 3, "losses.views_hull": 1000.0})
+                   overrides={"optim.iterations": 3})
     except ImportError as e:
         pytest.skip(f"GT rasteriser unavailable: {e}")
     _finite_result(rec)
     assert "prior" in rec.meta["trace"][0]["losses"]
     # the views stand-in's loss is weighted prior x views_prior (the CPU preset: 1 x 100); Zero123's SDS keeps prior
     assert rec.meta["trace"][0]["weights"]["prior"] == pytest.approx(100.0)
-    # ... and, with losses.views_hull > 0 (off in the CPU preset), its masks constrain the SDF lattice (silhouette.py)
+    # ... and its masks constrain the SDF lattice (silhouette.py; the CPU preset's losses.views_hull, with the fill)
     assert rec.meta["trace"][0]["weights"]["hull"] == pytest.approx(1000.0)
+    assert load_hparams("cpu")["losses"]["views_hull_fill"] == pytest.approx(1.0)
     assert rec.meta["trace"][0]["losses"]["hull"] > 0.0  # the init (hull1v's inflation) is not the GT's hull
     with pytest.raises(MethodFailed, match="GT mesh"):
         _run(view, tmp_path / "b", variant="metta-views-oracle", export_obj=False)

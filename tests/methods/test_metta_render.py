@@ -329,9 +329,9 @@ def _disk_view(size=64, radius=20.0, calls=None):
 
 
 def test_the_source_poses_are_the_four_nearby_views_of_each_stage1_pose():
-    de1, da1 = default_deltas(30.0)
+    de1, da1 = default_deltas(30.0, "stage1")
     de, da = default_deltas(30.0, "source")
-    assert len(de) == 32
+    assert len(de1) == 8 and len(de) == 32 and np.array_equal(default_deltas(30.0)[1], da)  # the default: source
     for k in range(8):  # elevation = -polar: (-10, 0) in polar is 10 deg up
         got = sorted(zip(de[4 * k:4 * k + 4] - de1[k], da[4 * k:4 * k + 4] - da1[k]))
         assert np.allclose(got, sorted([(10, 0), (-10, 0), (0, -10), (0, 10)]))
@@ -340,7 +340,7 @@ def test_the_source_poses_are_the_four_nearby_views_of_each_stage1_pose():
 
 
 def test_degraded_views_differ_in_the_controlled_way():
-    de, da = default_deltas(30.0)
+    de, da = default_deltas(30.0, "stage1")
     assert len(de) == 8 and de[0] == 0 and da[1] == 90
     ref = Camera(30, 0, 2.0, 45, 64, 64)
     oracle = gt_view_bank(_disk_view(), ref, de, da)
@@ -373,7 +373,7 @@ def test_views_prior_oracle_is_consistent_and_reaches_the_camera():
         tex = {"kd": kd, "roughness": torch.full((size, size), 0.6, dtype=D), "metallic": torch.zeros(size, size, dtype=D)}
         return S.composite(S.shade(r, tex), r.mask, (1.0, 1.0, 1.0)).detach().numpy(), r.mask.detach().numpy()
 
-    de, da = default_deltas(20.0)
+    de, da = default_deltas(20.0, "stage1")
     prior = ViewsPrior(gt_view_bank(gt, ref_cam, de, da), "oracle")
     vc = VirtualCamera.from_camera(ref_cam, D)
     views = prior.views(vc, 4, torch.Generator().manual_seed(0))
