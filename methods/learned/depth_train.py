@@ -194,8 +194,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cache-dir", default=None)
     a = ap.parse_args(argv)
     cfg = replace(c, id=a.id, data=DepthDataConfig(base=DataConfig(n_shapes=a.shapes)), held_out=a.held_out,
-                  epochs=a.epochs, batch=a.batch, recolour=a.recolour, unlit=a.unlit, mask_only=a.mask_only, lr=a.lr, seed=a.seed, threads=a.threads,
-                  width=a.width)
+                  epochs=a.epochs, batch=a.batch, recolour=a.recolour, unlit=a.unlit, mask_only=a.mask_only, lr=a.lr,
+                  seed=a.seed, threads=a.threads, width=a.width)
     train(cfg, a.out, a.cache_dir, log=lambda s: print(s, flush=True))
     return 0
 
