@@ -10,7 +10,7 @@ to 8x down to 4x4, a global code of the 4x4 level (a linear layer, ReLU) added b
 1x1 convolution gives the centre ``c`` and a raw thickness ``r``. Near = ``c - h``, far = ``c + h`` with
 ``h = softplus(r) * SCALE``, so far >= near by construction.
 
-``mask_only``: the RGB channels are multiplied by 0 before the first layer, so the prediction depends on
+``mask_only``: the RGB channels are set to 0 before the first layer, so the prediction depends on
 the silhouette alone (appearance cannot mislead it; the input signature stays (B,4,S,S)).
 """
 
@@ -34,9 +34,6 @@ class TwoDepthNet(nn.Module):
                  mask_only: bool = False):
         super().__init__()
         self.mask_only = mask_only
-        keep = torch.ones(1, in_channels, 1, 1)
-        keep[:, :-1] = 0.0
-        self.register_buffer("keep", keep, persistent=False)
         n_down = int(round(math.log2(input_size / 4)))
         if 4 * 2 ** n_down != input_size:
             raise ValueError(f"input_size must be 4 * 2^k, got {input_size}")
@@ -49,7 +46,9 @@ class TwoDepthNet(nn.Module):
         self.head = nn.Conv2d(chans[0], 2, 1)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
-        h = self.stem(image * self.keep if self.mask_only else image)
+        if self.mask_only:
+            image = torch.cat([torch.zeros_like(image[:, :-1]), image[:, -1:]], 1)
+        h = self.stem(image)
         skips = [h]
         for d in self.down:
             h = d(h)

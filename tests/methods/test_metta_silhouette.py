@@ -29,14 +29,28 @@ def _sphere(grid, r, centre=(0.0, 0.0, 0.0)):
     return (grid.vertices - torch.tensor(centre)).norm(dim=1) - r
 
 
-def _fit(sdf0, grid, cams, masks, steps=150):
+def _fit(sdf0, grid, cams, masks, steps=150, fill=0.0):
     s = sdf0.clone().requires_grad_(True)
     opt = torch.optim.Adam([s], lr=0.02)
     for _ in range(steps):
         opt.zero_grad()
-        lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01).backward()
+        lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01, fill=fill).backward()
         opt.step()
     return s.detach()
+
+
+def _coverage(grid, cams, masks):
+    """Per view, derived here independently of silhouette.py: each lattice point's coarse pixel index, whether
+    the view sees it, and that pixel's mask coverage."""
+    coarse = torch.nn.functional.interpolate(masks[:, None], size=(RES, RES), mode="area")[:, 0]
+    out = []
+    for cam, m in zip(cams, coarse):
+        uv, z = project(grid.vertices, cam, RES)
+        ij = torch.floor(uv).long()
+        ok = (z > 0) & (ij >= 0).all(1) & (ij < RES).all(1)
+        pix = ij[:, 1] * RES + ij[:, 0]
+        out.append((pix, ok, m.reshape(-1)[pix.clamp(0, RES * RES - 1)]))
+    return out
 
 
 def test_the_true_shape_scores_far_below_a_larger_or_smaller_one():
@@ -83,15 +97,10 @@ def test_growth_pushes_in_only_points_that_no_view_carves():
     grid, cams = _setup()
     masks = _masks(grid, cams, _sphere(grid, 0.5, (0.1, 0.0, 0.0)))
     empty = _sphere(grid, 0.15, (-0.2, 0.1, 0.0)) + 0.3  # nothing inside: every inside pixel's ray grows a point
-    coarse = torch.nn.functional.interpolate(masks[:, None], size=(RES, RES), mode="area")[:, 0]
     carved, nearest = torch.zeros(len(empty), dtype=torch.bool), torch.zeros(len(empty), dtype=torch.bool)
-    for cam, m in zip(cams, coarse):
-        uv, z = project(grid.vertices, cam, RES)
-        ij = torch.floor(uv).long()
-        ok = (z > 0) & (ij >= 0).all(1) & (ij < RES).all(1)
-        c = m.reshape(-1)[(ij[:, 1] * RES + ij[:, 0]).clamp(0, RES * RES - 1)]
+    for pix_all, ok, c in _coverage(grid, cams, masks):
         carved |= ok & (c <= 1e-6)
-        pix = (ij[:, 1] * RES + ij[:, 0])[ok & (c >= 1 - 1e-6)]
+        pix = pix_all[ok & (c >= 1 - 1e-6)]
         for p in torch.unique(pix):  # each inside pixel's ray: its point nearest to inside, over all its points
             on = torch.nonzero(ok & (c >= 1 - 1e-6))[:, 0][pix == p]
             nearest[on[empty[on].argmin()]] = True
@@ -106,13 +115,8 @@ def test_fill_pushes_in_exactly_the_points_every_seeing_view_has_inside():
     grid, cams = _setup()
     masks = _masks(grid, cams, _sphere(grid, 0.5, (0.1, 0.0, 0.0)))
     empty = _sphere(grid, 0.15) + 0.3  # nothing inside: the carve has no gradient here, growth and fill do
-    coarse = torch.nn.functional.interpolate(masks[:, None], size=(RES, RES), mode="area")[:, 0]
     seen_in, not_in = torch.zeros(len(empty), dtype=torch.bool), torch.zeros(len(empty), dtype=torch.bool)
-    for cam, m in zip(cams, coarse):  # the views' hull, derived here independently of silhouette.py
-        uv, z = project(grid.vertices, cam, RES)
-        ij = torch.floor(uv).long()
-        ok = (z > 0) & (ij >= 0).all(1) & (ij < RES).all(1)
-        c = m.reshape(-1)[(ij[:, 1] * RES + ij[:, 0]).clamp(0, RES * RES - 1)]
+    for _, ok, c in _coverage(grid, cams, masks):  # the views' hull
         seen_in |= ok & (c >= 1 - 1e-6)
         not_in |= ok & (c < 1 - 1e-6)
     hull = seen_in & ~not_in
@@ -126,12 +130,7 @@ def test_fill_pushes_in_exactly_the_points_every_seeing_view_has_inside():
     assert bool((extra[~hull] == 0).all())
     # minimised with fill, the empty lattice becomes the views' hull of wholly-inside coarse pixels (so up to a
     # coarse pixel inside each silhouette), nothing outside the masks
-    s = empty.clone().requires_grad_(True)
-    opt = torch.optim.Adam([s], lr=0.02)
-    for _ in range(150):
-        opt.zero_grad()
-        lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01, fill=1.0).backward()
-        opt.step()
-    assert bool((s.detach()[hull] < 0).all())
-    got = _masks(grid, cams, s.detach())
+    filled = _fit(empty, grid, cams, masks, fill=1.0)
+    assert bool((filled[hull] < 0).all())
+    got = _masks(grid, cams, filled)
     assert float((got * masks).sum() / masks.sum()) > 0.7 and float((got * (1 - masks)).sum() / masks.sum()) < 0.03
