@@ -22,7 +22,7 @@ HPARAMS_DIR = Path(__file__).parent / "presets"  # the shipped sets (the folder 
 _ENC = {"levels": int, "features": int, "log2_table": int, "base_res": int, "max_res": int, "backend": str}
 SCHEMA: dict[str, dict[str, type]] = {
     "meta": {"description": str, "device": str},
-    "grid": {"resolution": int, "scale": float},
+    "grid": {"resolution": int, "scale": float, "hull_bound": float},
     "geometry": {**{f"enc_{k}": t for k, t in _ENC.items()}, "hidden": int, "layers": int, "max_deform": float},
     "texture": {**{f"enc_{k}": t for k, t in _ENC.items()}, "hidden": int, "layers": int},
     "fit": {"steps": int, "lr": float, "batch": int, "surface_points": int},

@@ -41,6 +41,7 @@ from ..base import MethodContext, MethodInfo, Reconstruction, TraceStep
 from .config import apply_overrides, load_hparams
 from .export import export_textured
 from .init import make_init
+from .silhouette import hull_reach
 from .spec import VERSION
 from svrbench.bench.core.camera import Camera
 from svrbench.bench.core.errors import MethodFailed
@@ -158,9 +159,8 @@ class MettaMethod:
     def reconstruct(self, view, workdir: Path, context: MethodContext | None = None) -> Reconstruction:
         import torch
 
-        from .adapt import adapt, build_scene, load_reference, pre_optimise_radius
-        from .fit import fit_sdf, normalisation
-        from .vcam import VirtualCamera
+        from .adapt import adapt, load_reference, pre_optimise_radius
+        from .fit import OFFICIAL_EXTENT, normalisation
 
         ctx = context or MethodContext()
         workdir = Path(workdir)
@@ -181,19 +181,24 @@ class MettaMethod:
         init = self.init.predict(view, workdir, ctx)
         sw.lap("init")
         norm = normalisation(init.vertices)
-        target_n = norm.to_norm(np.asarray(init.target)).reshape(3)
-        vcam = VirtualCamera(init.elevation, init.azimuth, init.radius * norm.scale, float(view.camera.fov_deg),
-                             tuple(float(t) for t in target_n))
-        scene = build_scene(cfg, vcam, dev, int(ctx.seed))
-        f = cfg["fit"]
-        fit = fit_sdf(scene.geometry, scene.grid.vertices, norm.to_norm(init.vertices), init.faces, f["steps"],
-                      f["lr"], f["batch"], f["surface_points"], int(ctx.seed))
+        target_n, vcam, scene, fit = _fitted_scene(cfg, init, view, norm, dev, int(ctx.seed))
         sw.lap("fit")
         ref_rgb, ref_mask = load_reference(view, cfg["optim"]["render_res"], dev)
         full_mask = torch.as_tensor(np.asarray(view.mask, np.float32), device=dev)
         radius_pre = pre_optimise_radius(scene, full_mask, cfg, init.viewpoint)
         sw.lap("radius_pre")
         prior = self._prior(view, ctx, dev)
+        frame = {"hull_reach": None, "rescaled": 1.0}
+        bound = float(cfg["grid"].get("hull_bound", 0.0))
+        if bound > 0 and isinstance(prior, priors.ViewsPrior):
+            frame["hull_reach"] = reach = hull_reach(*prior.silhouettes(priors.Reference(ref_rgb, ref_mask, vcam)),
+                                                     half=2.0 * scene.grid.grid.bound)
+            if reach > bound:  # the views' hull leaves the lattice's room: the same scene, the frame scaled by 1/s
+                s = frame["rescaled"] = reach / bound
+                stage1 = (float(vcam.elevation.detach()), float(vcam.azimuth.detach()), float(vcam.radius.detach()) / s)
+                norm = normalisation(init.vertices, extent=OFFICIAL_EXTENT / s)
+                target_n, vcam, scene, fit = _fitted_scene(cfg, init, view, norm, dev, int(ctx.seed), stage1)
+                sw.lap("reframe")
 
         trace_dir = workdir / "trace"
         snapshots: dict[int, TraceStep] = {}  # by iteration: a foam restart writes them again
@@ -238,7 +243,7 @@ class MettaMethod:
             "init_camera": cam0, "camera": {"elevation": el, "azimuth": az, "radius": r_n / norm.scale},
             "metric_scale": r_view_n / r_n,
             "preset": self.hparams_name, "config": cfg, "device": dev,
-            "normalisation": {"origin": norm.origin.tolist(), "scale": norm.scale},
+            "normalisation": {"origin": norm.origin.tolist(), "scale": norm.scale}, "frame": frame,
             "fit": {"mse": fit.mse, "sign_agreement": fit.sign_agreement, "steps": fit.steps},
             "radius_pre": radius_pre, "iterations": res.iterations, "stopped": res.stopped,
             "skipped_steps": res.skipped_steps, "sec_per_iter": res.sec_per_iter, "steps": res.steps,
@@ -254,6 +259,24 @@ class MettaMethod:
             meta["peak_cuda_mb"] = torch.cuda.max_memory_allocated() / 2**20
         return Reconstruction(mesh_path=mesh_path, frame="y-up", timings=timings, camera=cam, trace=tuple(steps),
                               meta=meta)
+
+
+def _fitted_scene(cfg: dict, init, view, norm, device: str, seed: int, camera: tuple | None = None):
+    """The tet scene in the normalised frame ``norm`` with the init's SDF fitted on its lattice, and the
+    reference camera at the init's viewpoint or at ``camera`` = (elevation deg, azimuth deg, radius in
+    ``norm``'s units). Returns (camera target in ``norm``'s units (3,), camera, scene, fit)."""
+    from .adapt import build_scene
+    from .fit import fit_sdf
+    from .vcam import VirtualCamera
+
+    target_n = norm.to_norm(np.asarray(init.target)).reshape(3)
+    el, az, r = camera or (init.elevation, init.azimuth, init.radius * norm.scale)
+    vcam = VirtualCamera(el, az, r, float(view.camera.fov_deg), tuple(float(t) for t in target_n))
+    scene = build_scene(cfg, vcam, device, seed)
+    f = cfg["fit"]
+    fit = fit_sdf(scene.geometry, scene.grid.vertices, norm.to_norm(init.vertices), init.faces, f["steps"],
+                  f["lr"], f["batch"], f["surface_points"], seed)
+    return target_n, vcam, scene, fit
 
 
 metta = partial(MettaMethod, id="metta")

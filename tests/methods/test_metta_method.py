@@ -229,7 +229,7 @@ def test_views_oracle_runs_and_needs_gt(sphere_item, tmp_path):
         from svrbench.bench.render.raster import RasterScene  # noqa: F401  (pyrender/OSMesa)
 
         rec = _run(view, tmp_path, variant="metta-views-degraded", gt=gt, export_obj=False,
-                   overrides={"optim.iterations": 3})
+                   overrides={"optim.iterations": 3, "grid.hull_bound": 0.0})  # the init's frame (next test)
     except ImportError as e:
         pytest.skip(f"GT rasteriser unavailable: {e}")
     _finite_result(rec)
@@ -245,6 +245,31 @@ def test_views_oracle_runs_and_needs_gt(sphere_item, tmp_path):
     with pytest.raises(InputError, match="poses"):
         _run(view, tmp_path / "c", variant="metta-views-oracle", gt=gt, export_obj=False,
              prior_options={"poses": "all"})
+
+
+def test_the_frame_is_scaled_to_hold_the_views_hull_and_the_world_is_unchanged(sphere_item, tmp_path):
+    """The ellipsoid's views' hull reaches past ``grid.hull_bound`` of the init's frame (the init, hull1v's
+    inflation, is short along the view axis): the frame is scaled by reach / bound before the SDF fit, and the
+    stage-1 camera carried over, so the world camera and the exported init stay where they were."""
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    _, view, gt = sphere_item
+    try:
+        from svrbench.bench.render.raster import RasterScene  # noqa: F401  (pyrender/OSMesa)
+    except ImportError as e:
+        pytest.skip(f"GT rasteriser unavailable: {e}")
+    rec = {b: _run(view, tmp_path / str(b), variant="metta-views-oracle", gt=gt, export_obj=False,
+                   overrides={"optim.iterations": 1, "grid.hull_bound": b}) for b in (0.9, 0.0)}
+    framed, kept = rec[0.9].meta, rec[0.0].meta
+    assert kept["frame"] == {"hull_reach": None, "rescaled": 1.0}
+    s = framed["frame"]["rescaled"]
+    assert framed["frame"]["hull_reach"] > 0.9 and s == pytest.approx(framed["frame"]["hull_reach"] / 0.9)
+    assert framed["normalisation"]["scale"] == pytest.approx(kept["normalisation"]["scale"] / s, rel=1e-9)
+    assert framed["camera"]["radius"] == pytest.approx(kept["camera"]["radius"], rel=1e-6)  # world units
+    a, b = (np.asarray(trimesh.load(m["trace"][0]["mesh_path"], force="mesh").vertices) for m in (framed, kept))
+    gap = 0.5 * (cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
+    assert gap < 0.03  # the same init fitted on two lattices (about 0.017 here; the object is about 0.6 across)
 
 
 def test_inits(sphere_item, tmp_path):

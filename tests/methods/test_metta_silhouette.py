@@ -1,13 +1,15 @@
-"""The silhouette loss on the SDF lattice (``methods/metta/silhouette.py``): its carve and growth halves."""
+"""The silhouette loss on the SDF lattice (``methods/metta/silhouette.py``): its carve, growth and fill parts,
+and how far the views' visual hull reaches (what frames MeTTA's lattice)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from svrbench.methods.metta.dmtet import GridTensors, marching_tets
 from svrbench.methods.metta.render import project, rasterize
-from svrbench.methods.metta.silhouette import lattice_silhouette_loss
+from svrbench.methods.metta.silhouette import hull_reach, lattice_silhouette_loss
 from svrbench.methods.metta.tets import tet_grid
 from svrbench.methods.metta.vcam import VirtualCamera
 
@@ -134,3 +136,25 @@ def test_fill_pushes_in_exactly_the_points_every_seeing_view_has_inside():
     assert bool((filled[hull] < 0).all())
     got = _masks(grid, cams, filled)
     assert float((got * masks).sum() / masks.sum()) > 0.7 and float((got * (1 - masks)).sum() / masks.sum()) < 0.03
+
+
+def test_hull_reach_contains_the_object_and_scales_with_the_frame():
+    grid, _ = _setup()
+    centre, r = torch.tensor([0.45, 0.0, -0.1]), 0.4
+    views = [(e, a) for e in (-30, 0, 30, 60) for a in range(0, 360, 45)]
+    reach = {}
+    for k in (1.0, 1.5):  # the same scene in a frame scaled by k (object, cameras and radius together)
+        cams = [VirtualCamera(e, a, 3.0 * k)() for e, a in views]
+        g = GridTensors(tet_grid(RES, 2.1 * k))
+        sdf = (g.vertices - k * centre).norm(dim=1) - k * r
+        masks = _masks(g, cams, sdf)
+        reach[k] = hull_reach(cams, masks, half=2.1 * k, n=96)
+        if k == 1.0:  # the rendered mesh's own reach (about 0.83 along x; the sphere's 0.85)
+            truth = float(marching_tets(g.vertices, sdf, g)[0].abs().max())
+    cell = 2 * 2.1 / 96
+    assert truth - cell <= reach[1.0] <= truth + 0.1  # 32 views: the hull hugs the sphere
+    assert abs(reach[1.5] - 1.5 * reach[1.0]) <= 1.5 * cell
+    cams = [VirtualCamera(e, a, 3.0)() for e, a in views[:2]]
+    assert hull_reach(cams, torch.zeros(2, SIZE, SIZE), half=2.1) == 0.0
+    with pytest.raises(ValueError, match="2 cameras for 1 masks"):
+        hull_reach(cams, torch.zeros(1, SIZE, SIZE), half=2.1)
