@@ -188,6 +188,7 @@ class MettaMethod:
         radius_pre = pre_optimise_radius(scene, full_mask, cfg, init.viewpoint)
         sw.lap("radius_pre")
         prior = self._prior(view, ctx, dev)
+        sw.lap("prior")
         frame = {"hull_reach": None, "rescaled": 1.0}
         bound = float(cfg["grid"].get("hull_bound", 0.0))
         if bound > 0 and isinstance(prior, priors.ViewsPrior):
