@@ -97,7 +97,7 @@ def main(argv=None) -> int:
                    stopped=mt["stopped"], fit=mt["fit"], init_camera=mt["init_camera"], camera=mt["camera"],
                    gt_camera={"elevation": view.camera.elevation, "azimuth": view.camera.azimuth,
                               "radius": view.camera.radius},
-                   radius_pre=mt["radius_pre"], foam_restarts=mt["foam_restarts"],
+                   radius_pre=mt["radius_pre"], frame=mt.get("frame"), foam_restarts=mt["foam_restarts"],
                    trace_camera=[[t["iteration"], t["camera"]["elevation"], t["camera"]["azimuth"]] for t in mt["trace"]],
                    mesh=str(rec.mesh_path), adapted_scores=_scores(rec.mesh_path, it.gt_path, it.gt_frame, prot),
                    trace_scores=[{"label": t.label, "elapsed_s": t.elapsed_s,
