@@ -1,4 +1,5 @@
-"""The MeTTA methods: stage-1 init -> SDF fit (Eq. 2) -> radius pre-optimisation -> joint
+"""The MeTTA methods: stage-1 init -> SDF fit (Eq. 2) -> radius pre-optimisation -> (views prior, svrbench:
+the frame scaled to hold the views' visual hull, ``grid.hull_bound``, and the SDF fitted again) -> joint
 optimisation of shape, PBR texture and camera -> UV-textured export (GLB + OBJ/MTL).
 
 Method ids say which prior ran (the init is named in ``meta["init"]`` and the description):
@@ -20,7 +21,8 @@ ratio is fixed by the image, so the export scales the mesh about the camera targ
 (``meta["metric_scale"]``; every projection through the learned camera is unchanged). ``Reconstruction.camera``
 is the learned camera at the view's radius (the pose the exported mesh is seen from), ``meta["camera"]`` the
 learned one as optimised. ``meta`` also records per object: the
-init (source, viewpoint), the fit (MSE, sign agreement), stage-1 radius, iterations run, seconds
+init (source, viewpoint), the fit (MSE, sign agreement), stage-1 radius, the frame (``frame``: the views' hull
+reach in the init's frame, or None, and the factor the frame was scaled by), iterations run, seconds
 per iteration, loss trace, wall time per stage (``timings``) and peak memory (RSS, MB, over this task where
 the platform can reset the mark: ``peak_rss_scope`` "task", else "process").
 """

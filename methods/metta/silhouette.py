@@ -26,6 +26,9 @@ Weight ``losses.views_hull``: in the CPU preset since session 20 (1000, with ``v
 views prior's 32 source views), 0 before; session 18 measured it with a coarser geometry hash grid (not adopted),
 session 19 moved the growth inside the views' hull (until then it took any point of the ray, including points
 another view carves), session 20 added the fill (docs/experiments/metta.md).
+
+:func:`hull_reach` says how far the same views' visual hull reaches, which is how MeTTA sizes its frame
+(``grid.hull_bound``, :mod:`.method`).
 """
 
 from __future__ import annotations
@@ -85,27 +88,33 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
     return total
 
 
-def hull_reach(cams: Sequence[CameraTensors], masks: Tensor, half: float, n: int = 64) -> float:
+def hull_reach(cams: Sequence[CameraTensors], masks: Tensor, half: float, n: int = 64, doublings: int = 3) -> float:
     """How far the views' visual hull reaches: the largest |coordinate| of the centres of an ``n``³ lattice of
     cells over ``±half`` that project, at every one of the K ``cams``, into the image and onto a mask pixel
-    >= 0.5 (``masks`` (K,S,S) in [0,1]); 0.0 when no centre does. Units of the normalised frame (as the
-    cameras). The hull contains the object wherever the masks are exact, so the object reaches no further
-    than this plus half a cell (``2 half / n``)."""
+    >= 0.5 (``masks`` (K,S,S) in [0,1]); 0.0 when no centre does. A reach within one cell of the box's edge
+    doubles the box (at most ``doublings`` times), so the box does not bound the answer. Units of the
+    normalised frame (as the cameras). The hull contains the object wherever the masks are exact, so the object
+    reaches no further than this plus half a cell (``2 half / n``)."""
     if len(cams) != masks.shape[0]:
         raise ValueError(f"hull_reach: {len(cams)} cameras for {masks.shape[0]} masks")
     size = int(masks.shape[-1])
-    t = (torch.arange(n, dtype=torch.float32) + 0.5) * (2.0 * half / n) - half
-    pts = torch.stack(torch.meshgrid(t, t, t, indexing="ij"), -1).reshape(-1, 3)
-    with torch.no_grad():
-        for cam, m in zip(cams, masks):
-            uv, z = project(pts, cam, size)
-            ij = torch.floor(uv).long()
-            ok = (z > 0) & (ij >= 0).all(1) & (ij < size).all(1)
-            pix = (ij[:, 1] * size + ij[:, 0]).clamp(0, size * size - 1)
-            pts = pts[ok & (m.reshape(-1)[pix] >= 0.5)]
-            if len(pts) == 0:
-                return 0.0
-    return float(pts.abs().max())
+    for _ in range(doublings + 1):
+        t = (torch.arange(n, dtype=torch.float32) + 0.5) * (2.0 * half / n) - half
+        pts = torch.stack(torch.meshgrid(t, t, t, indexing="ij"), -1).reshape(-1, 3)
+        with torch.no_grad():
+            for cam, m in zip(cams, masks):
+                uv, z = project(pts, cam, size)
+                ij = torch.floor(uv).long()
+                ok = (z > 0) & (ij >= 0).all(1) & (ij < size).all(1)
+                pix = (ij[:, 1] * size + ij[:, 0]).clamp(0, size * size - 1)
+                pts = pts[ok & (m.reshape(-1)[pix] >= 0.5)]
+                if len(pts) == 0:
+                    return 0.0
+        reach = float(pts.abs().max())
+        if reach < half - 2.0 * half / n:
+            break
+        half *= 2.0
+    return reach
 
 
 __all__ = ["hull_reach", "lattice_silhouette_loss"]
