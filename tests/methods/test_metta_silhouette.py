@@ -151,9 +151,13 @@ def test_hull_reach_contains_the_object_and_scales_with_the_frame():
         reach[k] = hull_reach(cams, masks, half=2.1 * k, n=96)
         if k == 1.0:  # the rendered mesh's own reach (about 0.83 along x; the sphere's 0.85)
             truth = float(marching_tets(g.vertices, sdf, g)[0].abs().max())
+            masks_1 = masks
     cell = 2 * 2.1 / 96
     assert truth - cell <= reach[1.0] <= truth + 0.1  # 32 views: the hull hugs the sphere
     assert abs(reach[1.5] - 1.5 * reach[1.0]) <= 1.5 * cell
+    # a box too small for the hull grows until it holds it (the answer is not the box's edge)
+    cams = [VirtualCamera(e, a, 3.0)() for e, a in views]
+    assert abs(hull_reach(cams, masks_1, half=0.3, n=24) - reach[1.0]) <= 2 * 0.3 * 8 / 24
     cams = [VirtualCamera(e, a, 3.0)() for e, a in views[:2]]
     assert hull_reach(cams, torch.zeros(2, SIZE, SIZE), half=2.1) == 0.0
     with pytest.raises(ValueError, match="2 cameras for 1 masks"):
