@@ -44,6 +44,15 @@ from .vcam import CameraTensors
 EPS = 1e-6  # a coarse pixel's coverage within this of 0 or 1 counts as entirely outside / inside
 
 
+def _pixels(pts: Tensor, cam: CameraTensors, res: int) -> tuple[Tensor, Tensor]:
+    """Each point's pixel of a ``res`` x ``res`` image at ``cam``: its row-major index (clamped into the image)
+    and whether the point projects into the image in front of the camera (only then is the index its own)."""
+    uv, z = project(pts, cam, res)
+    ij = torch.floor(uv).long()
+    ok = (z > 0) & (ij >= 0).all(1) & (ij < res).all(1)
+    return (ij[:, 1] * res + ij[:, 0]).clamp(0, res * res - 1), ok
+
+
 def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTensors], masks: Tensor,
                             res: int, margin: float, fill: float = 0.0) -> Tensor:
     """``sdf`` (V,) at ``points`` (V,3); ``cams``: K cameras (projected without gradient); ``masks`` (K,H,W)
@@ -61,11 +70,8 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
         seen_in = torch.zeros_like(carved)
         not_in = torch.zeros_like(carved)
         for cam, m in zip(cams, coarse):
-            uv, z = project(pts, cam, res)
-            ij = torch.floor(uv).long()
-            ok = (z > 0) & (ij >= 0).all(1) & (ij < res).all(1)
-            pix = ij[:, 1] * res + ij[:, 0]
-            c = m.reshape(-1)[pix.clamp(0, res * res - 1)]
+            pix, ok = _pixels(pts, cam, res)
+            c = m.reshape(-1)[pix]
             outside, inside = ok & (c <= EPS), ok & (c >= 1.0 - EPS)
             carved |= outside
             seen_in |= inside
@@ -103,10 +109,7 @@ def hull_reach(cams: Sequence[CameraTensors], masks: Tensor, half: float, n: int
         pts = torch.stack(torch.meshgrid(t, t, t, indexing="ij"), -1).reshape(-1, 3)
         with torch.no_grad():
             for cam, m in zip(cams, masks):
-                uv, z = project(pts, cam, size)
-                ij = torch.floor(uv).long()
-                ok = (z > 0) & (ij >= 0).all(1) & (ij < size).all(1)
-                pix = (ij[:, 1] * size + ij[:, 0]).clamp(0, size * size - 1)
+                pix, ok = _pixels(pts, cam, size)
                 pts = pts[ok & (m.reshape(-1)[pix] >= 0.5)]
                 if len(pts) == 0:
                     return 0.0
