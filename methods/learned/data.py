@@ -1,6 +1,7 @@
 """The training split of the procedural generator: shapes, rendered inputs and occupancy targets.
 
-Shapes (``n_shapes``; a fraction ``category_fraction`` from the synthetic set's category builders
+Shapes (``n_shapes``; a fraction ``blob_fraction`` (default 0) smooth unions of superquadrics
+(``blobs``), and of the others a fraction ``category_fraction`` from the synthetic set's category builders
 ``datasets/synthetic/_shapes.py`` with their randomised part dimensions, the rest random unions of 2-5
 primitives -- boxes, cylinders, cones, spheres, tori -- attached to each other's bounding boxes),
 each with a random albedo (one colour, or two mixed along a random direction) and one view:
@@ -34,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .blobs import blob_mesh
 from .preprocess import crop_to_input
 from svrbench.bench.core.camera import fit_camera
 from svrbench.bench.core.frames import to_canonical
@@ -64,10 +66,14 @@ class DataConfig:
     bounds: float = 0.55
     fov_deg: float = 49.1
     elevation_deg: tuple[float, float] = (-10.0, 45.0)
+    blob_fraction: float = 0.0
 
     def to_dict(self) -> dict:
+        """The config as JSON; ``blob_fraction`` only when set, so sets made before it keep their hash."""
         d = asdict(self)
         d["elevation_deg"] = list(self.elevation_deg)
+        if not self.blob_fraction:
+            del d["blob_fraction"]
         return d
 
     def hash(self) -> str:
@@ -130,13 +136,19 @@ def _composition(rng) -> tuple[object, dict]:
     return S.union(parts), {"scale": round(scale, 4), "primitives": kinds}
 
 
-def build_shape(seed: int, index: int, category_fraction: float = 0.6):
+def build_shape(seed: int, index: int, category_fraction: float = 0.6, blob_fraction: float = 0.0):
     """Canonical (+Y up, resting on y=0, centred in x/z) vertices (V,3), faces (F,3), descriptor, and
-    the shape's rng (positioned after the shape draws, for the material and camera)."""
-    return _build(shape_rng(seed, index), list(CATEGORIES), CATEGORIES, to_canonical, category_fraction)
+    the shape's rng (positioned after the shape draws, for the material and camera). With
+    ``blob_fraction`` 0 no draw is spent on the blob choice, so such sets are those made before it."""
+    rng = shape_rng(seed, index)
+    if blob_fraction and rng.random() < blob_fraction:
+        v, f, extra = blob_mesh(rng)
+        v, f, sha = _canonical_arrays(v, f)
+        return v, f, {"kind": "blob", "category": "blob", "style": -1, **extra, "geometry_sha256": sha}, rng
+    return _build(rng, list(CATEGORIES), category_fraction)
 
 
-def _build(rng, cats, CATEGORIES, to_canonical, category_fraction: float = 0.6):
+def _build(rng, cats, category_fraction: float = 0.6):
     if rng.random() < category_fraction:
         cat = cats[int(rng.integers(0, len(cats)))]
         builder, n_styles, _ = CATEGORIES[cat]
@@ -154,7 +166,12 @@ def _build(rng, cats, CATEGORIES, to_canonical, category_fraction: float = 0.6):
 def _canonical(solid) -> tuple[np.ndarray, np.ndarray, str]:
     """Canonical vertices (resting on y=0, centred in x/z), faces and a geometry hash of a manifold."""
     mesh = solid.to_mesh()
-    v, f = to_canonical(np.asarray(mesh.vert_properties, np.float64)[:, :3], np.asarray(mesh.tri_verts, np.int64), "z-up")
+    return _canonical_arrays(np.asarray(mesh.vert_properties, np.float64)[:, :3], np.asarray(mesh.tri_verts, np.int64))
+
+
+def _canonical_arrays(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+    """The same for z-up arrays (V,3), (F,3)."""
+    v, f = to_canonical(v, f, "z-up")
     lo, hi = v.min(0), v.max(0)
     v = v - np.array([(lo[0] + hi[0]) / 2, lo[1], (lo[2] + hi[2]) / 2])
     return v, f, hashlib.sha256(np.round(v, 6).tobytes() + f.tobytes()).hexdigest()[:16]
@@ -221,7 +238,7 @@ def render_input(v, f, colors, camera, rng) -> np.ndarray:
 
 def make_sample(cfg: DataConfig, index: int) -> dict:
     """One training sample (see the module docstring)."""
-    v, f, desc, rng = build_shape(cfg.seed, index, cfg.category_fraction)
+    v, f, desc, rng = build_shape(cfg.seed, index, cfg.category_fraction, cfg.blob_fraction)
     colors = _albedo(rng, v)
     el = float(rng.uniform(*cfg.elevation_deg))
     az = float(rng.uniform(0.0, 360.0))

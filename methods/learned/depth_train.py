@@ -180,6 +180,7 @@ def main(argv=None) -> int:
     c = DepthTrainConfig()
     ap.add_argument("--id", default=c.id)
     ap.add_argument("--shapes", type=int, default=c.data.base.n_shapes, help="shapes generated (incl. held-out)")
+    ap.add_argument("--blobs", type=float, default=0.0, help="fraction of smooth superquadric unions (data.blob_fraction)")
     ap.add_argument("--held-out", type=int, default=c.held_out)
     ap.add_argument("--epochs", type=int, default=c.epochs)
     ap.add_argument("--batch", type=int, default=c.batch)
@@ -193,7 +194,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(WEIGHTS_DIR))
     ap.add_argument("--cache-dir", default=None)
     a = ap.parse_args(argv)
-    cfg = replace(c, id=a.id, data=DepthDataConfig(base=DataConfig(n_shapes=a.shapes)), held_out=a.held_out,
+    cfg = replace(c, id=a.id, data=DepthDataConfig(base=DataConfig(n_shapes=a.shapes, blob_fraction=a.blobs)), held_out=a.held_out,
                   epochs=a.epochs, batch=a.batch, recolour=a.recolour, unlit=a.unlit, mask_only=a.mask_only, lr=a.lr,
                   seed=a.seed, threads=a.threads, width=a.width)
     train(cfg, a.out, a.cache_dir, log=lambda s: print(s, flush=True))

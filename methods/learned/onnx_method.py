@@ -186,12 +186,15 @@ class OnnxMethod:
         ``camera``: the view's (query_logits models project their queries with it; without one, a
         camera at elevation 20 deg, fov 49.1 deg)."""
         s = self.spec
+        if s.kind == "depth_interval":
+            from .depth_carve import carve
+
+            depth, cmask = self.depth_maps(rgb, mask)
+            return carve(depth, cmask, self._view(mask, camera), mask, s.fg_ratio, s.grid, s.bounds), None
         crgb, cmask = crop_to_input(rgb, mask, s.size, s.fg_ratio, s.background)
         x = to_tensor(crgb, cmask, s.channels, s.mean, s.std)
         if s.kind == "query_logits":
             return self._query_grid(x, mask, camera), None
-        if s.kind == "depth_interval":
-            return self._depth_grid(x, cmask, mask, camera), None
         names = [self._out] + ([s.elevation_output] if s.elevation_output else [])
         res = self._sess.run(names, {self._in: x})
         out = np.asarray(res[0], np.float32)
@@ -217,16 +220,17 @@ class OnnxMethod:
             camera = Camera(20.0, 0.0, 1.0, 49.1, w, h)
         return view_vector(camera, mask, self.spec.fg_ratio)
 
-    def _depth_grid(self, x: np.ndarray, crop_mask: np.ndarray, mask: np.ndarray, camera) -> np.ndarray:
-        """(n,n,n) {0,1} occupancy of a two-depth model's output (``depth_carve``)."""
-        from .depth_carve import carve
-
+    def depth_maps(self, rgb: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A two-depth model's (2,S,S) float32 near / far depths of its input crop (``pifu_data``'s model
+        frame and units) and that crop's mask (S,S) bool; ``predict`` carves them."""
         s = self.spec
+        crgb, cmask = crop_to_input(rgb, mask, s.size, s.fg_ratio, s.background)
+        x = to_tensor(crgb, cmask, s.channels, s.mean, s.std)
         out = np.asarray(self._sess.run([self._out], {self._in: x})[0], np.float32)
         if out.shape != (1, 2, s.size, s.size) or not np.isfinite(out).all():
             raise InputError(s.model, f"depth output has shape {out.shape} (need (1, 2, {s.size}, {s.size})) "
                                       "or non-finite values")
-        return carve(out[0], crop_mask, self._view(mask, camera), mask, s.fg_ratio, s.grid, s.bounds)
+        return out[0], cmask
 
     def _query_grid(self, x: np.ndarray, mask: np.ndarray, camera, chunk: int = 65536) -> np.ndarray:
         """(n,n,n) logits of an implicit model at the ``grid``³ voxel centres over [-bounds, bounds]³."""

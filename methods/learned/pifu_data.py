@@ -102,7 +102,7 @@ def query_points(vm: np.ndarray, f: np.ndarray, cfg: PifuDataConfig, rng) -> tup
 def base_view(b: D.DataConfig, index: int) -> tuple:
     """(vertices, faces, descriptor, camera, image mask (H,W), network input (S,S,4) float in [0,1]) of shape
     ``index`` drawn exactly as ``data.make_sample`` draws it (shape, albedo, camera, light)."""
-    v, f, desc, rng = D.build_shape(b.seed, index, b.category_fraction)
+    v, f, desc, rng = D.build_shape(b.seed, index, b.category_fraction, b.blob_fraction)
     colors = D._albedo(rng, v)
     el = float(rng.uniform(*b.elevation_deg))
     az = float(rng.uniform(0.0, 360.0))
