@@ -3,17 +3,13 @@ procedural set (``data.DataConfig.blob_fraction``)."""
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 
 from svrbench.methods.learned import blobs as B
 from svrbench.methods.learned import data as D
 from svrbench.methods.learned import depth_data as DD
-
-WEIGHTS = Path(__file__).resolve().parents[2] / "methods" / "learned" / "weights"
 
 
 def _mesh(comps, res=64):
@@ -67,11 +63,12 @@ def test_random_blobs_are_closed_and_seeded():
 
 
 def test_blob_fraction_keeps_the_sets_made_before_it_and_mixes_blobs_in():
-    """At 0 the config hash is the shipped two-depth set's (its record), so existing caches and records stand;
-    at 0.3 the hash moves and about 30 % of the shapes are blobs, canonical (resting on y = 0)."""
-    rec = json.loads((WEIGHTS / "depthhull-procedural-ours.json").read_text())
-    assert DD.DepthDataConfig(base=D.DataConfig(n_shapes=6400)).hash() == rec["data_config_hash"]
-    assert DD.DepthDataConfig(base=D.DataConfig(n_shapes=6400, blob_fraction=0.3)).hash() != rec["data_config_hash"]
+    """At 0 the config hash is that of the two-depth set made before blobs existed (session 19's record:
+    29b98419b39a5155), so existing caches and records stand; at 0.3 the hash moves and about 30 % of the
+    shapes are blobs, canonical (resting on y = 0)."""
+    before = "29b98419b39a5155"
+    assert DD.DepthDataConfig(base=D.DataConfig(n_shapes=6400)).hash() == before
+    assert DD.DepthDataConfig(base=D.DataConfig(n_shapes=6400, blob_fraction=0.3)).hash() != before
     kinds = []
     for i in range(40):
         v, f, desc, _ = D.build_shape(0, i, 0.6, 0.3)
