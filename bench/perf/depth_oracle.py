@@ -14,7 +14,8 @@ Depth errors: mean |pred - true| over the crop pixels inside the mask whose true
 training record's held-out figures are the same quantity on procedural shapes).
 
 Run: .venv/bin/python bench/perf/depth_oracle.py [--spec methods/learned/weights/depthhull-procedural-ours.toml]
-[--gso ../shared/data/gso] [--sets gso,synthetic] [--out bench/perf/results/depth_oracle_<id>.json]
+[--ensemble a.toml,b.toml] [--gso ../shared/data/gso] [--sets gso,synthetic]
+[--out bench/perf/results/depth_oracle_<id>.json]
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ def _gt_arrays(item) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64)
 
 
-def item_rows(method, item, view, protocol, work: Path) -> tuple[list[dict], dict]:
-    """Rows (one per depth source) and the depth errors of one item."""
+def item_rows(method, item, view, protocol, work: Path, members=()) -> tuple[list[dict], dict]:
+    """Rows (one per depth source) and the depth errors of one item. ``members``: further models with the
+    same input spec whose maps are averaged with ``method``'s (an ensemble's prediction)."""
     from svrbench.bench.eval.geometry import evaluate_files
     from svrbench.methods._output import write_mesh_glb
     from svrbench.methods.learned.depth_carve import carve
@@ -48,7 +50,8 @@ def item_rows(method, item, view, protocol, work: Path) -> tuple[list[dict], dic
     s = method.spec
     mask = np.asarray(view.mask, bool)
     pred, cmask = method.depth_maps(np.asarray(view.rgb, np.float32), mask)
-    pred = pred.astype(np.float64)
+    pred = np.mean([pred] + [m.depth_maps(np.asarray(view.rgb, np.float32), mask)[0] for m in members], 0,
+                   dtype=np.float64)
     vv = view_vector(view.camera, mask, s.fg_ratio)
     v, f = _gt_arrays(item)
     true, hit = near_far(to_model_frame(v, view.camera), f, vv, s.size)
@@ -81,6 +84,7 @@ def main() -> int:
     ap.add_argument("--spec", default=str(here.parents[2] / "methods/learned/weights/depthhull-procedural-ours.toml"))
     ap.add_argument("--gso", default=str(here.parents[3] / "shared/data/gso"))
     ap.add_argument("--sets", default="gso,synthetic")
+    ap.add_argument("--ensemble", default="", help="comma-separated specs of further models averaged with --spec's")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     import sys
@@ -89,15 +93,19 @@ def main() -> int:
     from learned import datasets
 
     method = OnnxMethod(a.spec)
+    members = [OnnxMethod(p) for p in a.ensemble.split(",") if p]
+    for m in members:
+        if (m.spec.size, m.spec.fg_ratio, m.spec.channels) != (method.spec.size, method.spec.fg_ratio, method.spec.channels):
+            raise SystemExit(f"{m.spec.where}: input differs from {method.spec.where}'s; cannot average them")
     protocol = load_protocol("one2345_approx")
     out = Path(a.out or here.with_name("results") / f"depth_oracle_{method.spec.id}.json")
-    result = {"spec": a.spec, "model_sha256": method.model_sha256, "protocol": "one2345_approx", "sets": {}}
+    result = {"spec": a.spec, "ensemble": [m.model_sha256 for m in members], "model_sha256": method.model_sha256, "protocol": "one2345_approx", "sets": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for label, ds in datasets(a.gso, a.sets.split(",")):
             rows, errs = [], []
             for item in ds.items():
                 t0 = time.perf_counter()
-                r, e = item_rows(method, item, ds.reference_view(item), protocol, Path(tmp))
+                r, e = item_rows(method, item, ds.reference_view(item), protocol, Path(tmp), members)
                 rows += r
                 errs.append({"item": item.id, **e})
                 print(f"{label[:9]} {item.id:42s} " + " ".join(f"{x['source']} {x['F@0.05']:.1f}" for x in r)

@@ -1,6 +1,7 @@
 """A learned feed-forward image-to-3D model of our own, and the generic ONNX method adapter.
 
-- ``data``: the procedural training split (disjoint from the benchmark set), cached on disk;
+- ``data``: the procedural training split (disjoint from the benchmark set), cached on disk; ``blobs``: the
+  smooth superquadric unions a set may mix in (``DataConfig.blob_fraction``);
 - ``model`` / ``train`` (torch, training only): a CNN encoder + 3D transposed-conv occupancy decoder
   with an elevation head, trained on the CPU and exported to ONNX with a training record
   (``make train-base``);
