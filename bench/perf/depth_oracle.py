@@ -1,6 +1,8 @@
-"""Where a two-depth model's error lies: its carve scored with its own near / far depths, with the true front
-surface and its own thickness, with its own front and the true thickness, or with both true (the GT ray-cast
-at the reference view), and its depth errors on each set.
+"""Where a two-depth model's error lies: in its front surface, its thickness, or both.
+
+Its carve is scored with its own near / far depths, with the true front surface under its own thickness, with
+its own front under the true thickness, and with both true (the GT ray-cast at the reference view); with its
+depth errors on each set.
 
 Each item's reference view goes through the model once (``OnnxMethod``'s crop and network); the true depths
 are ``depth_data.near_far`` of the GT mesh placed in the model frame by the view's camera
@@ -8,8 +10,8 @@ are ``depth_data.near_far`` of the GT mesh placed in the model frame by the view
 pixels whose true ray misses the GT (the mask's rim) keep the prediction. Front and thickness are swapped
 rather than near and far because a depth offset common to both maps only moves the shape, which the
 protocol's alignment undoes, while a true near under a shifted predicted far changes the thickness. Each of
-the four depth pairs is
-carved, meshed and placed by the adapter's own code and scored under ``one2345_approx`` (F@0.05, CD-L1).
+the four depth pairs is carved, meshed and placed by the adapter's own code and scored under
+``one2345_approx`` (F@0.05, CD-L1). ``--ensemble``: the prediction is the mean of several models' maps.
 Depth errors: mean |pred - true| over the crop pixels inside the mask whose true ray hits, model units (the
 training record's held-out figures are the same quantity on procedural shapes).
 
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -87,19 +90,19 @@ def main() -> int:
     ap.add_argument("--ensemble", default="", help="comma-separated specs of further models averaged with --spec's")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
-    import sys
-
     sys.path.insert(0, str(here.parent))
     from learned import datasets
 
     method = OnnxMethod(a.spec)
     members = [OnnxMethod(p) for p in a.ensemble.split(",") if p]
     for m in members:
-        if (m.spec.size, m.spec.fg_ratio, m.spec.channels) != (method.spec.size, method.spec.fg_ratio, method.spec.channels):
+        if (m.spec.size, m.spec.fg_ratio, m.spec.channels) != (method.spec.size, method.spec.fg_ratio,
+                                                               method.spec.channels):
             raise SystemExit(f"{m.spec.where}: input differs from {method.spec.where}'s; cannot average them")
     protocol = load_protocol("one2345_approx")
     out = Path(a.out or here.with_name("results") / f"depth_oracle_{method.spec.id}.json")
-    result = {"spec": a.spec, "ensemble": [m.model_sha256 for m in members], "model_sha256": method.model_sha256, "protocol": "one2345_approx", "sets": {}}
+    result = {"spec": a.spec, "model_sha256": method.model_sha256, "ensemble": [m.model_sha256 for m in members],
+              "protocol": "one2345_approx", "sets": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for label, ds in datasets(a.gso, a.sets.split(",")):
             rows, errs = [], []

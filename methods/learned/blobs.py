@@ -5,15 +5,15 @@ of flat faces and sharp edges; scanned household objects (toys, shoes, appliance
 blob is the region ``U(p) <= 1`` of the smooth minimum ``U = -log(sum_k exp(-K g_k(p))) / K`` of superquadric
 gauges ``g_k(p) = (sum_i |q_i / r_i|^e_k)^(1 / e_k)``, ``q = R_k (p - c_k)`` (component k's frame), with
 
-- exponents ``e_k`` in [2, 6] (2: an ellipsoid; 6: a rounded box), semi-axes log-uniform in
-  [0.12, 0.5] x the first component's size, a random rotation each;
+- exponents ``e_k`` in [2, 6] (2: an ellipsoid; 6: a rounded box), semi-axes log-uniform in [0.12, 0.5] x
+  a size drawn per blob (log-uniform in [0.3, 1]; the first component's doubled), a random rotation each;
 - the first component at the origin, every later one centred on a random point 0.7-1.0 of the way to the
   surface of an earlier one (so the union is one piece), with ``K`` (``SHARPNESS``) fixing the fillet.
 
 Since ``U >= min_k g_k - log(n) / K``, the blob lies inside the union of the components scaled by
 ``1 + log(n) / K``; it is sampled on a ``res``³ lattice over their bounding boxes plus two cells (the field
-is > 1 on the border, so the surface is closed) and meshed at level 1. Vertices in manifold3d's z-up frame, faces wound
-outward (positive signed volume).
+is > 1 on the border, so the surface is closed) and meshed at level 1. Vertices in manifold3d's z-up frame,
+faces wound outward (positive signed volume).
 """
 
 from __future__ import annotations
