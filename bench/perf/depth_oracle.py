@@ -34,17 +34,11 @@ import numpy as np
 SOURCES = ("pred", "true_front", "true_thickness", "true_both")
 
 
-def _gt_arrays(item) -> tuple[np.ndarray, np.ndarray]:
-    from svrbench.bench.core.meshio import load_mesh
-
-    m = load_mesh(item.gt_path, item.gt_frame)
-    return np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64)
-
-
 def item_rows(method, item, view, protocol, work: Path, members=()) -> tuple[list[dict], dict]:
     """Rows (one per depth source) and the depth errors of one item. ``members``: further models with the
     same input spec whose maps are averaged with ``method``'s (an ensemble's prediction)."""
-    from svrbench.bench.eval.geometry import evaluate_files
+    from svrbench.bench.core.meshio import load_mesh
+    from svrbench.bench.eval.geometry import evaluate_meshes
     from svrbench.methods._output import write_mesh_glb
     from svrbench.methods.learned.depth_carve import carve
     from svrbench.methods.learned.depth_data import near_far
@@ -52,12 +46,13 @@ def item_rows(method, item, view, protocol, work: Path, members=()) -> tuple[lis
 
     s = method.spec
     mask = np.asarray(view.mask, bool)
-    pred, cmask = method.depth_maps(np.asarray(view.rgb, np.float32), mask)
-    pred = np.mean([pred] + [m.depth_maps(np.asarray(view.rgb, np.float32), mask)[0] for m in members], 0,
-                   dtype=np.float64)
+    rgb = np.asarray(view.rgb, np.float32)
+    pred, cmask = method.depth_maps(rgb, mask)
+    pred = np.mean([pred] + [m.depth_maps(rgb, mask)[0] for m in members], 0, dtype=np.float64)
     vv = view_vector(view.camera, mask, s.fg_ratio)
-    v, f = _gt_arrays(item)
-    true, hit = near_far(to_model_frame(v, view.camera), f, vv, s.size)
+    gt = load_mesh(item.gt_path, item.gt_frame)  # loaded once: the true depths and all four scores
+    true, hit = near_far(to_model_frame(np.asarray(gt.vertices, np.float64), view.camera),
+                         np.asarray(gt.faces, np.int64), vv, s.size)
     use = hit & cmask
     err = {k: float(np.abs(pred[i] - true[i])[use].mean()) for i, k in enumerate(("near", "far"))}
     err["thickness"] = float(np.abs((pred[1] - pred[0]) - (true[1] - true[0]))[use].mean())
@@ -72,7 +67,7 @@ def item_rows(method, item, view, protocol, work: Path, members=()) -> tuple[lis
         occ = carve(d, cmask, vv, mask, s.fg_ratio, s.grid, s.bounds)
         mv, mf = method.mesh_model_frame(occ)
         path = write_mesh_glb(work / f"{item.id}-{src}.glb", method.place(mv, mask, view.camera), mf)
-        r = evaluate_files(path, item.gt_path, protocol, "y-up", item.gt_frame).metrics
+        r = evaluate_meshes(load_mesh(path, "y-up"), gt, protocol).metrics
         rows.append({"item": item.id, "category": item.category, "source": src,
                      "F@0.05": (r.get("fscore") or {}).get("0.05"), "chamfer_l1": r.get("chamfer_l1")})
     return rows, err

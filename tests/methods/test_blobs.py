@@ -52,12 +52,12 @@ def test_a_union_is_one_closed_piece_that_holds_its_parts():
 
 
 def test_random_blobs_are_closed_and_seeded():
+    import trimesh
+
     for seed in range(3):
         v, f, desc = B.blob_mesh(np.random.default_rng(seed))
         v2, f2, _ = B.blob_mesh(np.random.default_rng(seed))
         assert np.array_equal(v, v2) and np.array_equal(f, f2)
-        import trimesh
-
         m = trimesh.Trimesh(v, f, process=False)
         assert m.is_watertight and m.volume > 0 and 2 <= desc["components"] <= 6
 
