@@ -10,14 +10,17 @@ every lattice point is projected into it (undeformed positions; the deformation 
 - a pixel entirely outside the mask (mean 0): every point projecting there is outside the object, so
   ``relu(margin - sdf)`` for each of them (the visual hull's carve);
 - a pixel entirely inside (mean 1): some point on its ray is inside, so ``relu(min sdf + margin)`` over the
-  points projecting there that no view carves (the one nearest to being inside, within the views' visual hull,
-  is pushed in: growth toward the silhouette that no other view contradicts);
+  points projecting there that every view sees and none carves (the one nearest to being inside, within the
+  views' visual hull, is pushed in: growth toward the silhouette that no other view contradicts);
 - fill (weight ``fill``, relative; ``losses.views_hull_fill``, 0 = off): a point that projects into a wholly
-  inside pixel of every view that sees it lies in the views' visual hull, so ``relu(sdf + margin)`` over all
-  such points: the hull carved from the views is filled, and the other terms may only refine it. Concavities
-  no silhouette shows (a bowl's inside) are filled with it, as the hull fills them.
+  inside pixel of every view lies in the views' visual hull, so ``relu(sdf + margin)`` over all such points:
+  the hull carved from the views is filled, and the other terms may only refine it. Concavities no silhouette
+  shows (a bowl's inside) are filled with it, as the hull fills them.
 
-Pixels the mask covers in part, and points outside the image, are not constrained. The loss of a view is the
+Pixels the mask covers in part are not constrained. A point outside a view's image is not carved by that view,
+and it is never grown or filled: the views frame the whole object, so such a point lies outside that view's cone
+and so outside the hull (until version 6 "every view that sees it" counted, and rays through the object filled
+a slab at the lattice's edge wherever the frame left the views' images; docs/experiments/metta.md, session 23). The loss of a view is the
 carve's mean over its carved points plus the growth's mean over its inside pixels; the term is the mean over
 views, plus ``fill`` x the fill's mean over the hull's points. SDF negative inside, in the normalised object
 frame of :mod:`.fit` (units of that frame).
@@ -25,7 +28,8 @@ frame of :mod:`.fit` (units of that frame).
 Weight ``losses.views_hull``: in the CPU preset since session 20 (1000, with ``views_hull_fill`` = 1 and the
 views prior's 32 source views), 0 before; session 18 measured it with a coarser geometry hash grid (not adopted),
 session 19 moved the growth inside the views' hull (until then it took any point of the ray, including points
-another view carves), session 20 added the fill (docs/experiments/metta.md).
+another view carves), session 20 added the fill, session 23 kept both to points every view sees
+(docs/experiments/metta.md).
 
 :func:`hull_reach` says how far the same views' visual hull reaches, which is how MeTTA sizes its frame
 (``grid.hull_bound``, :mod:`.method`).
@@ -67,20 +71,20 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
     views = []
     with torch.no_grad():
         carved = torch.zeros(len(pts), dtype=torch.bool, device=sdf.device)
-        seen_in = torch.zeros_like(carved)
-        not_in = torch.zeros_like(carved)
+        seen_all = torch.ones_like(carved)  # in every view's image: only such points can lie in the hull
+        in_all = torch.ones_like(carved)
         for cam, m in zip(cams, coarse):
             pix, ok = _pixels(pts, cam, res)
             c = m.reshape(-1)[pix]
             outside, inside = ok & (c <= EPS), ok & (c >= 1.0 - EPS)
             carved |= outside
-            seen_in |= inside
-            not_in |= ok & ~inside
+            seen_all &= ok
+            in_all &= inside
             views.append((pix, outside, inside))
     for pix, outside, inside in views:
         if bool(outside.any()):
             total = total + torch.relu(margin - sdf[outside]).mean()
-        grow = inside & ~carved
+        grow = inside & ~carved & seen_all
         if bool(grow.any()):
             idx = pix[grow]
             low = torch.full((res * res,), float("inf"), dtype=sdf.dtype, device=sdf.device)
@@ -88,7 +92,7 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
             hit = torch.unique(idx)
             total = total + torch.relu(low[hit] + margin).mean()
     total = total / max(len(cams), 1)
-    filled = seen_in & ~not_in
+    filled = in_all
     if fill > 0 and bool(filled.any()):
         total = total + fill * torch.relu(sdf[filled] + margin).mean()
     return total

@@ -113,15 +113,13 @@ def test_growth_pushes_in_only_points_that_no_view_carves():
     assert bool(pushed_in.any()) and not bool((pushed_in & carved).any())
 
 
-def test_fill_pushes_in_exactly_the_points_every_seeing_view_has_inside():
+def test_fill_pushes_in_exactly_the_points_every_view_has_inside():
     grid, cams = _setup()
     masks = _masks(grid, cams, _sphere(grid, 0.5, (0.1, 0.0, 0.0)))
     empty = _sphere(grid, 0.15) + 0.3  # nothing inside: the carve has no gradient here, growth and fill do
-    seen_in, not_in = torch.zeros(len(empty), dtype=torch.bool), torch.zeros(len(empty), dtype=torch.bool)
-    for _, ok, c in _coverage(grid, cams, masks):  # the views' hull
-        seen_in |= ok & (c >= 1 - 1e-6)
-        not_in |= ok & (c < 1 - 1e-6)
-    hull = seen_in & ~not_in
+    hull = torch.ones(len(empty), dtype=torch.bool)
+    for _, ok, c in _coverage(grid, cams, masks):  # the views' hull: in every view's image, on its mask
+        hull &= ok & (c >= 1 - 1e-6)
     grads = []
     for fill in (0.0, 1.0):
         s = empty.clone().requires_grad_(True)
@@ -136,6 +134,31 @@ def test_fill_pushes_in_exactly_the_points_every_seeing_view_has_inside():
     assert bool((filled[hull] < 0).all())
     got = _masks(grid, cams, filled)
     assert float((got * masks).sum() / masks.sum()) > 0.7 and float((got * (1 - masks)).sum() / masks.sum()) < 0.03
+
+
+def test_points_outside_a_views_image_are_neither_grown_nor_filled():
+    """The views frame the whole object, so a lattice point outside one view's image is outside the object, even
+    where every view that does see it has it on the mask (a ray through the object). Filled or grown, such points
+    made a slab at the lattice's edge once MeTTA's frame was scaled to fit the hull (stool_00, session 23)."""
+    grid = GridTensors(tet_grid(RES, 2.1))
+    cams = [VirtualCamera(e, a, 1.6, fov_deg=40.0)() for e, a in ((0, 0), (0, 90), (30, 45), (-20, 200), (60, 300))]
+    masks = _masks(grid, cams, _sphere(grid, 0.25))
+    assert float(masks[:, 0].sum() + masks[:, -1].sum() + masks[:, :, 0].sum() + masks[:, :, -1].sum()) == 0.0
+    seen_all = torch.ones(len(grid.vertices), dtype=torch.bool)
+    seen_any, inside_where_seen = torch.zeros_like(seen_all), torch.ones_like(seen_all)
+    for _, ok, c in _coverage(grid, cams, masks):
+        seen_all &= ok
+        seen_any |= ok
+        inside_where_seen &= ~ok | (c >= 1 - 1e-6)
+    assert bool((seen_any & ~seen_all & inside_where_seen).any())  # the points a "seeing views" hull would fill
+    empty = _sphere(grid, 0.1) + 0.3
+    for fill in (0.0, 1.0):  # growth alone, then with the fill
+        s = empty.clone().requires_grad_(True)
+        lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01, fill=fill).backward()
+        assert bool((s.grad[~seen_all] <= 0).all())  # pushed in (gradient > 0) only where every view sees
+    filled = _fit(empty, grid, cams, masks, fill=1.0)
+    far = (grid.vertices.norm(dim=1) > 0.25 + 2 * grid.grid.spacing)
+    assert float((filled[far] < 0).float().sum()) == 0.0  # nothing inside far from the sphere
 
 
 def test_hull_reach_contains_the_object_and_scales_with_the_frame():
