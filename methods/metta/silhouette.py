@@ -20,10 +20,10 @@ every lattice point is projected into it (undeformed positions; the deformation 
 Pixels the mask covers in part are not constrained. A point outside a view's image is not carved by that view,
 and it is never grown or filled: the views frame the whole object, so such a point lies outside that view's cone
 and so outside the hull (until version 6 "every view that sees it" counted, and rays through the object filled
-a slab at the lattice's edge wherever the frame left the views' images; docs/experiments/metta.md, session 23). The loss of a view is the
-carve's mean over its carved points plus the growth's mean over its inside pixels; the term is the mean over
-views, plus ``fill`` x the fill's mean over the hull's points. SDF negative inside, in the normalised object
-frame of :mod:`.fit` (units of that frame).
+a slab at the lattice's edge wherever the frame left the views' images; docs/experiments/metta.md, session 23).
+The loss of a view is the carve's mean over its carved points plus the growth's mean over its inside pixels; the
+term is the mean over views, plus ``fill`` x the fill's mean over the hull's points. SDF negative inside, in
+the normalised object frame of :mod:`.fit` (units of that frame).
 
 Weight ``losses.views_hull``: in the CPU preset since session 20 (1000, with ``views_hull_fill`` = 1 and the
 views prior's 32 source views), 0 before; session 18 measured it with a coarser geometry hash grid (not adopted),
@@ -62,7 +62,8 @@ def lattice_silhouette_loss(sdf: Tensor, points: Tensor, cams: Sequence[CameraTe
     """``sdf`` (V,) at ``points`` (V,3); ``cams``: K cameras (projected without gradient); ``masks`` (K,H,W)
     in [0,1] at those cameras; ``res``: the coarse pixel grid; ``margin``: the hinge's SDF margin (>= 0);
     ``fill`` (>= 0): the weight of the fill part, ``relu(sdf + margin)`` over the points that project into
-    a wholly-inside pixel of every view that sees them (the views' visual hull filled)."""
+    a wholly-inside pixel of every view (the views' visual hull filled; a point outside any view's image is not
+    in it)."""
     if len(cams) != masks.shape[0]:
         raise ValueError(f"lattice_silhouette_loss: {len(cams)} cameras for {masks.shape[0]} masks")
     coarse = torch.nn.functional.interpolate(masks[:, None].to(sdf.dtype), size=(res, res), mode="area")[:, 0]
