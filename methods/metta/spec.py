@@ -4,9 +4,9 @@ from svrbench.methods.base import MethodSpec
 
 VERSION = "6"  # bump when the code computes a reconstruction differently (3: antialiasing crossings keep their
 # edge ends; the export is placed at the view camera's distance; 4: the views prior's bank defaults to the 32 source
-# views; 5: the normalised frame is scaled to fit the views' visual hull, `grid.hull_bound`; 6: the lattice silhouette term
-# grows and fills only points every view sees); a built method's version is
-# VERSION+<digest of its resolved hyper-parameter set and init> (method.settings_version), so cached runs recompute
+# views; 5: the normalised frame is scaled to fit the views' visual hull, `grid.hull_bound`; 6: the lattice
+# silhouette term grows and fills only points every view sees); a built method's version is VERSION+<digest of its
+# resolved hyper-parameter set and init> (method.settings_version), so cached runs recompute
 
 _OPTIONS = {"preset": "hyper-parameter set: cpu | official | a TOML path",
             "init": "stage-1 init kind or a registered method id",

@@ -157,7 +157,7 @@ def test_points_outside_a_views_image_are_neither_grown_nor_filled():
         lattice_silhouette_loss(s, grid.vertices, cams, masks, RES, 0.01, fill=fill).backward()
         assert bool((s.grad[~seen_all] <= 0).all())  # pushed in (gradient > 0) only where every view sees
     filled = _fit(empty, grid, cams, masks, fill=1.0)
-    far = (grid.vertices.norm(dim=1) > 0.25 + 2 * grid.grid.spacing)
+    far = grid.vertices.norm(dim=1) > 0.25 + 2 * grid.grid.spacing
     assert float((filled[far] < 0).float().sum()) == 0.0  # nothing inside far from the sphere
 
 
